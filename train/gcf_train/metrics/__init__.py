@@ -1,0 +1,28 @@
+"""Evaluation metrics, one small class per file, each with ``update`` and ``compute``."""
+from __future__ import annotations
+
+import numpy as np
+
+from gcf_train.metrics.brier import BrierMinFDE
+from gcf_train.metrics.cvar import CVaR
+from gcf_train.metrics.min_ade import MinADE
+from gcf_train.metrics.min_fde import MinFDE
+from gcf_train.metrics.miss_rate import MissRate
+
+
+def standard_metrics() -> dict:
+    """The report set of ``gcf eval`` (section 3.1.2 plus brier-minFDE)."""
+    return {"minADE": MinADE(), "minFDE": MinFDE(), "MR-2": MissRate(2.0), "MR-3": MissRate(3.0),
+            "CVaR-20": CVaR(0.2), "brier-minFDE": BrierMinFDE()}
+
+
+def compute_all(metrics: dict, predictions: np.ndarray, probabilities: np.ndarray,
+                future: np.ndarray) -> dict[str, float]:
+    """Update every metric with one batch and return the results."""
+    for metric in metrics.values():
+        metric.update(predictions, probabilities, future)
+    return {name: metric.compute() for name, metric in metrics.items()}
+
+
+__all__ = ["BrierMinFDE", "CVaR", "MinADE", "MinFDE", "MissRate", "compute_all",
+           "standard_metrics"]

@@ -1,0 +1,102 @@
+"""Accuracy study (issue: does GCF beat its Base?): every variant under one budget per scene.
+
+Drives ``gcf train`` and ``gcf eval`` for each (data, variant, seed). Each finished run leaves
+``bench/results/accuracy/<data>-<variant>-s<seed>.json``, so the study resumes run by run after an
+interruption (unfinished training resumes from its last.pt). ``--summary`` merges the finished
+runs into ``bench/results/accuracy-<date>.json``.
+
+    python bench/accuracy.py              # run what is missing, in priority order
+    python bench/accuracy.py --summary    # only merge finished runs
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results"
+PER_RUN = RESULTS / "accuracy"
+RUNS = ROOT / "runs" / "accuracy"
+VARIANTS = ("gcf", "base", "g-mae", "g-hid")
+
+# Same epochs and hyperparameters for every variant of a scene (the preset's own settings).
+ETH_EPOCHS = 12
+SYNTH_EPOCHS = 8
+SYNTH_SEEDS = (0, 1, 2)
+
+
+def plan() -> list[tuple[str, str, int, list[str]]]:
+    """(data, variant, seed, extra overrides), most important first."""
+    runs = []
+    for scene in ("zara1", "hotel"):
+        runs += [(scene, v, 0, [f"train.epochs={ETH_EPOCHS}"]) for v in ("gcf", "base")]
+    for scene in ("eth", "univ", "zara2"):
+        runs += [(scene, v, 0, [f"train.epochs={ETH_EPOCHS}"]) for v in ("gcf", "base")]
+    for scene in ("zara1", "hotel"):
+        runs += [(scene, v, 0, [f"train.epochs={ETH_EPOCHS}"]) for v in ("g-mae", "g-hid")]
+    for seed in SYNTH_SEEDS:
+        runs += [("synth", v, seed, [f"train.epochs={SYNTH_EPOCHS}", f"train.seed={seed}"])
+                 for v in VARIANTS]
+    for scene in ("eth", "univ", "zara2"):
+        runs += [(scene, v, 0, [f"train.epochs={ETH_EPOCHS}"]) for v in ("g-mae", "g-hid")]
+    return runs
+
+
+def run_one(data: str, variant: str, seed: int, overrides: list[str]) -> dict:
+    name = f"{data}-{variant}-s{seed}"
+    run_dir = RUNS / name
+    cmd = [sys.executable, "-m", "gcf_train", "train", "--config", str(ROOT / "configs" /
+           f"{data}.toml"), "--variant", variant, "--out", str(run_dir), "--resume",
+           "--no-progress"] + [a for o in overrides for a in ("--set", o)]
+    print("+", " ".join(cmd), flush=True)
+    tic = time.time()
+    subprocess.run(cmd, check=True, cwd=ROOT)
+    wall = time.time() - tic
+    eval_json = run_dir / "test.json"
+    subprocess.run([sys.executable, "-m", "gcf_train", "eval", "--ckpt", str(run_dir / "best.pt"),
+                    "--split", "test", "--json", str(eval_json)], check=True, cwd=ROOT)
+    log = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    return {"data": data, "variant": variant, "seed": seed, "overrides": overrides,
+            "epochs": len(log), "best_epoch": max(r["epoch"] for r in log if r["best"]),
+            "wall_s_this_session": wall, "train_s": sum(r["train_s"] for r in log),
+            "samples_per_s": sum(r["samples_per_s"] for r in log) / len(log),
+            "val_curve": [{"epoch": r["epoch"], "minADE": r["val_minADE"],
+                           "minFDE": r["val_minFDE"]} for r in log],
+            "test": json.loads(eval_json.read_text()),
+            "config": json.loads((run_dir / "config.json").read_text())
+            if (run_dir / "config.json").is_file() else None,
+            "command": " ".join(cmd)}
+
+
+def summarize() -> Path:
+    runs = [json.loads(p.read_text()) for p in sorted(PER_RUN.glob("*.json"))]
+    out = RESULTS / f"accuracy-{dt.date.today().isoformat()}.json"
+    out.write_text(json.dumps({"runs": runs}, indent=1) + "\n")
+    print(f"{out}: {len(runs)} runs")
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--summary", action="store_true", help="only merge finished runs")
+    parser.add_argument("--only", nargs="*", help="data names to run (default: all)")
+    args = parser.parse_args()
+    PER_RUN.mkdir(parents=True, exist_ok=True)
+    if not args.summary:
+        for data, variant, seed, overrides in plan():
+            target = PER_RUN / f"{data}-{variant}-s{seed}.json"
+            if target.exists() or (args.only and data not in args.only):
+                continue
+            result = run_one(data, variant, seed, overrides)
+            target.write_text(json.dumps(result, indent=1) + "\n")
+            summarize()
+    summarize()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,172 @@
+// The scene contract, in one place, mirroring gcf_rt function by function:
+//   spec.py      -> SceneSpec
+//   tracks.py    -> grid_steps, is_gap, interpolate_at, TrackTable, table_from_rows, resample
+//   scene.py     -> mean_distance, select_neighbors, scene_steps/scenes_at (build_scenes), assemble
+//   normalize.py -> TargetFrame
+// Everything is world frame, metres, seconds, double precision; only the model inputs written by
+// `assemble` are float32. Keep this file and the Python side by side when changing either.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace gcf {
+
+struct Point {
+    double x = 0.0;
+    double y = 0.0;
+};
+
+// ---- spec.py -----------------------------------------------------------------------------------
+
+// Time base and neighbourhood of one scene. n_max counts neighbour slots including slot 0 for the
+// target itself when target_as_neighbor is set.
+struct SceneSpec {
+    double dt = 0.4;
+    int t_obs = 8;
+    int t_pred = 12;
+    int n_max = 32;
+    double radius = 30.0;
+    bool target_as_neighbor = true;
+
+    void validate() const;  // throws gcf::Error, like SceneSpec.__post_init__
+    int neighbor_slots() const { return target_as_neighbor ? n_max - 1 : n_max; }
+    int first_neighbor_slot() const { return target_as_neighbor ? 1 : 0; }
+};
+
+// ---- tracks.py ---------------------------------------------------------------------------------
+
+// A sample interval may exceed the model step by this fraction (timestamp jitter) and still be
+// interpolated; anything longer is a gap that splits the track.
+inline constexpr double kGapTolerance = 0.01;
+// Grid snapping slack, in grid units, for times that are a rounding error off a grid point.
+inline constexpr double kGridEps = 1e-6;
+
+// Grid steps n with t_first <= n * dt <= t_last (up to kGridEps), inclusive; empty when last < first.
+struct StepRange {
+    std::int64_t first = 0;
+    std::int64_t last = -1;
+    bool empty() const { return last < first; }
+    std::int64_t size() const { return empty() ? 0 : last - first + 1; }
+};
+StepRange grid_steps(double t_first, double t_last, double dt);
+
+// True when two consecutive samples are too far apart to interpolate between.
+bool is_gap(double interval, double dt);
+
+// Linear interpolation of samples (t[n] ascending, p[n]) at grid_t, between bracketing samples;
+// clamped at both ends. A grid time that falls on a sample returns that sample exactly.
+Point interpolate_at(const double* t, const Point* p, std::size_t n, double grid_t);
+
+// Validated raw rows. time in seconds; agent indexes agent_names (the ids exactly as written,
+// sorted as strings like np.unique); line is each row's source line, for messages.
+struct TrackTable {
+    std::vector<double> time;
+    std::vector<std::int64_t> agent;
+    std::vector<Point> xy;
+    std::vector<std::string> agent_names;
+    std::vector<std::int64_t> line;
+    std::string source;
+    std::int64_t dropped_duplicates = 0;
+
+    std::size_t size() const { return time.size(); }
+    // Median positive sampling interval within agents, in seconds (nullopt if unknowable).
+    std::optional<double> median_interval() const;
+};
+
+// Validate raw rows (time in seconds) like table_from_arrays: rejects NaN/inf and duplicate
+// (time, agent) rows with different positions; drops exact duplicates and counts them. Error
+// fields are "time", "x", "y". lines defaults to 1..n.
+TrackTable table_from_rows(std::vector<double> time, const std::vector<std::string>& agent,
+                           std::vector<Point> xy, std::string source = "<arrays>",
+                           std::vector<std::int64_t> lines = {});
+
+// Tracks on the grid t = n * dt: contiguous segments, possibly several per agent, in segment
+// order (agent code, then start). Segment s covers steps start[s] .. start[s] + length[s] - 1;
+// its points are xy[offset[s] .. offset[s] + length[s]).
+struct GridTracks {
+    double dt = 0.0;
+    std::vector<std::int64_t> agent;
+    std::vector<std::int64_t> start;
+    std::vector<std::int64_t> length;
+    std::vector<std::int64_t> offset;
+    std::vector<Point> xy;
+    std::vector<std::string> agent_names;
+
+    std::size_t segments() const { return agent.size(); }
+    std::int64_t end(std::size_t s) const { return start[s] + length[s] - 1; }
+    // First of the points of segment s from grid step first_step on (caller checks coverage).
+    const Point* window(std::size_t s, std::int64_t first_step) const {
+        return xy.data() + offset[s] + (first_step - start[s]);
+    }
+};
+
+// Resample every agent onto n * dt by linear interpolation; gaps (is_gap) split segments.
+// dt_in (seconds), given or inferred, only refuses input sampled more coarsely than dt.
+GridTracks resample(const TrackTable& table, double dt, std::optional<double> dt_in = std::nullopt);
+
+// ---- scene.py ----------------------------------------------------------------------------------
+
+// Eq. (2): mean Euclidean distance between two histories of t_obs points, world frame (summed
+// the way numpy does, so radius and tie decisions match bit for bit).
+double mean_distance(const Point* a, const Point* b, int t_obs);
+
+// Reusable buffers for select_neighbors, so that steady-state calls do not allocate.
+struct SelectionScratch {
+    std::vector<double> distance;
+    std::vector<std::size_t> inside;
+};
+
+// Pick the target's neighbours among candidates [n][t_obs]: those with mean_distance < radius,
+// nearest first, ties by candidate index, at most spec.neighbor_slots(). self_index (or -1) is the
+// target's own row, never its own neighbour. Writes the chosen indices to `chosen` (cleared
+// first) and returns how many inside the radius did not fit.
+std::int64_t select_neighbors(const Point* target, const Point* candidates, std::size_t n,
+                              std::ptrdiff_t self_index, const SceneSpec& spec,
+                              SelectionScratch& scratch, std::vector<std::int64_t>& chosen);
+
+// The grid steps build_scenes visits by default: from the first step any segment completes T_obs
+// points to the last step any segment covers.
+StepRange scene_steps(const GridTracks& tracks, const SceneSpec& spec);
+
+// All scenes whose last observation is grid step `step`. Candidates are the segments covering the
+// whole window (segment order); every candidate is also a target, so scene i is target windows
+// row i with all rows as candidates and self_index i.
+struct StepScenes {
+    std::int64_t step = 0;
+    std::vector<std::size_t> segments;
+    std::vector<Point> windows;  // [segments.size()][t_obs]
+};
+StepScenes scenes_at(const GridTracks& tracks, const SceneSpec& spec, std::int64_t step);
+
+// ---- normalize.py ------------------------------------------------------------------------------
+
+inline constexpr const char* kConvention = "gcf-target-frame";
+inline constexpr int kConventionVersion = 1;
+// A target that moved less than this (metres) over its history has no heading: rotation 0.
+inline constexpr double kStationaryEps = 1e-3;
+
+// Per-scene translation and rotation into the target's frame, and back. Forward subtracts the
+// last observed target point (the origin, double precision for UTM-scale coordinates), then
+// rotates by -theta so that the first observed point lies on +x. inverse undoes both.
+struct TargetFrame {
+    Point origin;
+    double cos = 1.0;
+    double sin = 0.0;
+
+    static TargetFrame fit(const Point* target_obs, int t_obs);
+    Point forward(Point p) const;
+    Point inverse(Point q) const;
+};
+
+// Model inputs of one scene (assemble + normalize): target [t_obs][2], neighbours
+// [n_max][t_obs][2] with the target in slot 0 when target_as_neighbor, then `chosen`, zero
+// padding; mask [n_max] (1 = real). Throws gcf::Error when a value does not fit float32.
+void assemble(const Point* target, const Point* candidates, const std::vector<std::int64_t>& chosen,
+              const TargetFrame& frame, const SceneSpec& spec, float* target_out,
+              float* neighbors_out, std::uint8_t* mask_out);
+
+}  // namespace gcf

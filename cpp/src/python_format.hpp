@@ -1,0 +1,16 @@
+// Python-style renderings used in error messages, so that the C++ and Python runtimes word their
+// messages the same way (repr of a string or list, str of a float, format spec 'g').
+#pragma once
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace gcf::detail {
+
+std::string py_repr(std::string_view text);              // 'abc' (or "it's")
+std::string py_repr(const std::vector<std::string>& items);  // ['t', 'x']
+std::string py_str(double value);                         // 0.1, 1e+20, nan, inf
+std::string py_g(double value);                           // f"{value:g}"
+
+}  // namespace gcf::detail

@@ -1,0 +1,1 @@
+"""gcf export: checkpoint -> one self-contained, verified ONNX file with its facts inside."""

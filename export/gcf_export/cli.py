@@ -1,0 +1,43 @@
+"""The ``gcf export`` command, registered on the ``gcf`` app."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from gcf_export.writer import DEFAULT_OPSET
+from gcf_rt.errors import GcfError
+
+
+def export_command(ckpt: Path = typer.Option(..., help="Checkpoint to export (best.pt)."),
+                   out: Path = typer.Option(Path("model.onnx"), help="ONNX file to write."),
+                   top_k: int = typer.Option(20, help="Modes kept in the graph (fixed)."),
+                   n_max: Optional[int] = typer.Option(None, help="Padded neighbour slots "
+                                                       "(default: the checkpoint's N_max)."),
+                   opset: int = typer.Option(DEFAULT_OPSET, help="ONNX opset."),
+                   with_attention: bool = typer.Option(False, help="Also output the attention "
+                                                       "maps that `gcf-rt explain` draws."),
+                   quantize: Optional[str] = typer.Option(None, help="'int8': also write an "
+                                                          "int8 twin beside the fp32 file.")
+                   ) -> None:
+    """Trace a checkpoint to ONNX, embed its metadata and verify it against torch."""
+    from gcf_export.export import export
+    from gcf_train.checkpoint import load_checkpoint
+
+    result = export(load_checkpoint(ckpt), out, top_k=top_k, n_max=n_max, opset=opset,
+                    with_attention=with_attention, quantize=quantize)
+    typer.echo(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB, variant "
+               f"{result.metadata.variant}, top-k {top_k}, N_max {result.metadata.n_max})")
+    for line in result.report.lines():
+        typer.echo(line)
+    if result.int8_path is not None:
+        acc = result.int8_accuracy
+        typer.echo(f"int8: wrote {result.int8_path} ({acc['int8_bytes'] / 1e6:.2f} MB vs "
+                   f"{acc['fp32_bytes'] / 1e6:.2f} MB); validation minADE {acc['fp32_minADE']:.4f}"
+                   f" -> {acc['int8_minADE']:.4f}, minFDE {acc['fp32_minFDE']:.4f} -> "
+                   f"{acc['int8_minFDE']:.4f} ({acc['minFDE_change']:+.2%}) on {acc['scenes']} "
+                   f"scenes")
+    if not result.report.ok:
+        raise GcfError(f"verification failed: onnxruntime and torch differ by more than the "
+                       f"tolerance (see above); {out} was written but must not be shipped")

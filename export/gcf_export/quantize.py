@@ -1,0 +1,51 @@
+"""int8 twin of an fp32 export (onnxruntime dynamic quantization) and its accuracy change."""
+from __future__ import annotations
+
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+from onnxruntime.quantization import QuantType, quantize_dynamic
+
+from gcf_export.writer import attach_metadata, write_model
+from gcf_rt.metadata import ModelMetadata
+from gcf_rt.scene import NormalizedScenes
+from gcf_train.metrics import MinADE, MinFDE, compute_all
+
+
+def int8_path(fp32_path: Path) -> Path:
+    return fp32_path.with_name(fp32_path.stem + ".int8.onnx")
+
+
+def quantize(fp32_path: Path, metadata: ModelMetadata) -> Path:
+    """Dynamic int8 weights for MatMul/Gemm; written beside the fp32 file with its metadata."""
+    out = int8_path(fp32_path)
+    with tempfile.TemporaryDirectory() as tmp:
+        raw = Path(tmp) / "int8.onnx"
+        quantize_dynamic(str(fp32_path), str(raw), weight_type=QuantType.QInt8,
+                         op_types_to_quantize=["MatMul", "Gemm"])
+        proto = onnx.load(str(raw))
+    attach_metadata(proto, replace(metadata, precision="int8"))
+    write_model(proto, out)
+    return out
+
+
+def accuracy(path: Path, val: NormalizedScenes) -> dict[str, float]:
+    """minADE/minFDE of an ONNX file on validation scenes (target frame = metres)."""
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    traj, prob = session.run(["trajectories", "probabilities"],
+                             {"target_obs": val.target_obs, "neighbor_obs": val.neighbor_obs,
+                              "neighbor_mask": val.neighbor_mask})
+    return compute_all({"minADE": MinADE(), "minFDE": MinFDE()}, traj, prob, val.target_future)
+
+
+def compare(fp32: Path, int8: Path, val: NormalizedScenes) -> dict[str, float]:
+    a, b = accuracy(fp32, val), accuracy(int8, val)
+    return {"fp32_minADE": a["minADE"], "fp32_minFDE": a["minFDE"], "int8_minADE": b["minADE"],
+            "int8_minFDE": b["minFDE"],
+            "minFDE_change": (b["minFDE"] - a["minFDE"]) / a["minFDE"],
+            "fp32_bytes": fp32.stat().st_size, "int8_bytes": int8.stat().st_size,
+            "scenes": int(np.asarray(val.target_obs).shape[0])}

@@ -1,0 +1,57 @@
+"""Trace to ONNX, embed the metadata, check the graph and write it atomically."""
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import onnx
+import torch
+
+from gcf_export.graph import INPUTS, OUTPUTS, InferenceGraph, example_inputs
+from gcf_rt.errors import GcfError
+from gcf_rt.metadata import ModelMetadata
+
+DEFAULT_OPSET = 18
+
+
+def trace_to_onnx(graph: InferenceGraph, opset: int) -> onnx.ModelProto:
+    """Trace with a dynamic batch axis; the motion modes and weights become constants."""
+    outputs = list(OUTPUTS) + graph.attention_names()
+    dynamic = {name: {0: "batch"} for name in list(INPUTS) + outputs}
+    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # tracer warnings about python values are expected
+        path = Path(tmp) / "graph.onnx"
+        torch.onnx.export(graph, example_inputs(graph.model), str(path), input_names=list(INPUTS),
+                          output_names=outputs, dynamic_axes=dynamic, opset_version=opset,
+                          do_constant_folding=True, dynamo=False)
+        return onnx.load(str(path), load_external_data=True)
+
+
+def attach_metadata(proto: onnx.ModelProto, metadata: ModelMetadata) -> None:
+    del proto.metadata_props[:]
+    for key, value in metadata.to_props().items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = key, value
+    proto.producer_name = "gcf"
+    proto.producer_version = metadata.package_version
+
+
+def write_model(proto: onnx.ModelProto, out: Path) -> None:
+    """Check the graph fully, then write a single self-contained file via a temporary rename."""
+    onnx.checker.check_model(proto, full_check=True)
+    out = Path(out)
+    if not out.parent.is_dir():
+        raise GcfError("output folder does not exist", path=str(out.parent))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    except OSError as err:
+        raise GcfError(f"cannot write here: {err.strerror}", path=str(out)) from None
+    os.close(fd)
+    try:
+        onnx.save_model(proto, tmp, save_as_external_data=False)
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)

@@ -1,0 +1,83 @@
+"""Self-contained checkpoints: everything export and evaluation need, written atomically."""
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from gcf_rt.errors import GcfError
+from gcf_rt.normalize import CONVENTION, CONVENTION_VERSION, STATIONARY_EPS
+from gcf_rt.spec import SceneSpec
+from gcf_train import __version__
+from gcf_train.config import RunConfig, from_dict
+from gcf_train.model import GContextFormer
+
+SCHEMA = 1
+
+
+@dataclass
+class Checkpoint:
+    """A loaded checkpoint: the rebuilt model plus its provenance."""
+
+    model: GContextFormer
+    config: RunConfig
+    epoch: int
+    val_metrics: dict[str, float]
+    sha256: str
+    raw: dict[str, Any]
+
+    @property
+    def spec(self) -> SceneSpec:
+        return self.config.scene
+
+
+def convention() -> dict[str, Any]:
+    return {"name": CONVENTION, "version": CONVENTION_VERSION, "stationary_eps": STATIONARY_EPS}
+
+
+def save_checkpoint(path: Path, model: GContextFormer, config: RunConfig, epoch: int,
+                    val_metrics: dict[str, float], extra: dict[str, Any] | None = None) -> None:
+    """Write then rename, so that a crash never leaves a truncated checkpoint behind."""
+    payload = {"schema": SCHEMA, "package_version": __version__, "config": config.to_dict(),
+               "convention": convention(), "model": model.state_dict(), "epoch": epoch,
+               "val_metrics": val_metrics, **(extra or {})}
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | Path) -> Checkpoint:
+    """Load and check a checkpoint; refuse other schemas, versions and conventions."""
+    path = Path(path)
+    try:
+        blob = path.read_bytes()
+    except FileNotFoundError:
+        raise GcfError("no such checkpoint", path=str(path)) from None
+    except OSError as err:
+        raise GcfError(f"cannot read checkpoint: {err}", path=str(path)) from None
+    try:
+        import io
+
+        raw = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises many types for a corrupt file
+        raise GcfError(f"not a readable checkpoint ({type(err).__name__})", path=str(path)) \
+            from None
+    if not isinstance(raw, dict) or raw.get("schema") != SCHEMA:
+        raise GcfError(f"checkpoint schema {raw.get('schema') if isinstance(raw, dict) else '?'}"
+                       f" is not the supported {SCHEMA}", path=str(path))
+    if raw.get("package_version") != __version__:
+        raise GcfError(f"checkpoint is from gcf {raw.get('package_version')}, this is gcf "
+                       f"{__version__}", path=str(path))
+    if raw.get("convention") != convention():
+        raise GcfError(f"checkpoint convention {raw.get('convention')} differs from "
+                       f"{convention()}", path=str(path))
+    config = from_dict(raw["config"])
+    model = GContextFormer(config.model, config.scene, raw["model"]["modes"])
+    model.load_state_dict(raw["model"])
+    model.eval()
+    return Checkpoint(model, config, raw["epoch"], raw["val_metrics"],
+                      hashlib.sha256(blob).hexdigest(), raw)

@@ -1,0 +1,109 @@
+"""The ``gcf`` command line: data, train, eval and export."""
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from pathlib import Path
+from typing import Callable, List, Optional
+
+import typer
+
+from gcf_rt.errors import GcfError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="GContextFormer: train, evaluate and export trajectory predictors.")
+data_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Data tools.")
+app.add_typer(data_app, name="data")
+
+
+def clean_errors(command: Callable) -> Callable:
+    """Bad input ends in one line on stderr and exit code 2, never a traceback."""
+
+    @functools.wraps(command)
+    def wrapper(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except GcfError as err:
+            typer.echo(f"error: {err}", err=True)
+            raise typer.Exit(2) from None
+
+    return wrapper
+
+
+@app.command()
+@clean_errors
+def train(config: Path = typer.Option(..., "--config", "-c", help="TOML preset (configs/)."),
+          out: Path = typer.Option(..., "--out", "-o", help="Run directory for checkpoints."),
+          overrides: List[str] = typer.Option([], "--set", help="Override: section.key=value."),
+          variant: Optional[str] = typer.Option(None, help="base | g-mae | g-hid | gcf."),
+          resume: bool = typer.Option(False, help="Continue from OUT/last.pt."),
+          progress: bool = typer.Option(True, help="Show the progress bar.")) -> None:
+    """Train a model; writes OUT/best.pt (best validation minFDE), last.pt and metrics.jsonl."""
+    from gcf_train.config import load_config
+    from gcf_train.train import train as run_training
+
+    cfg = load_config(config, overrides, variant)
+    best = run_training(cfg, out, resume=resume, show_progress=progress)
+    typer.echo(f"best validation: minADE {best['minADE']:.4f}  minFDE {best['minFDE']:.4f}  "
+               f"-> {out / 'best.pt'}")
+
+
+@app.command("eval")
+@clean_errors
+def evaluate(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),
+             data: Optional[str] = typer.Option(None, help="ETH/UCY scene, 'synth', or a CSV "
+                                                "path; default: the checkpoint's own data."),
+             split: str = typer.Option("test", help="train | val | test."),
+             top_k: Optional[int] = typer.Option(None, help="Modes to score (default: model)."),
+             json_out: Optional[Path] = typer.Option(None, "--json", help="Write metrics here.")
+             ) -> None:
+    """World-frame minADE/minFDE@k, MR-2/3, CVaR-20 % and brier-minFDE, beside constant velocity."""
+    from gcf_train.checkpoint import load_checkpoint
+    from gcf_train.evaluate import evaluate as run_eval
+
+    if split not in ("train", "val", "test"):
+        raise GcfError(f"--split {split!r} is not train, val or test")
+    result = run_eval(load_checkpoint(ckpt), data, split, top_k)
+    names = [k for k, v in result.items() if isinstance(v, dict)]
+    metrics = list(result[names[0]])
+    typer.echo(f"{result['data']} {result['split']}: {result['samples']} samples, "
+               f"k={result['top_k']} (metres)")
+    typer.echo(f"{'':8s}" + "".join(f"{m:>14s}" for m in metrics))
+    for name in names:
+        typer.echo(f"{name:8s}" + "".join(f"{result[name][m]:14.4f}" for m in metrics))
+    if json_out is not None:
+        json_out.write_text(json.dumps(result, indent=2) + "\n")
+
+
+@data_app.command("synth")
+@clean_errors
+def synth(scenario: str = typer.Option("mixed", help="diverge | merge | mixed."),
+          seed: int = typer.Option(0), duration: float = typer.Option(600.0, help="Seconds."),
+          out: Path = typer.Option(..., help="CSV to write (t,agent_id,x,y; 10 Hz, metres).")
+          ) -> None:
+    """Simulate highway-ramp traffic (IDM car-following, lane changes, ramp decisions)."""
+    from gcf_train.data import synth as simulator
+
+    if scenario not in simulator.SCENARIOS:
+        raise GcfError(f"--scenario {scenario!r} is not one of {list(simulator.SCENARIOS)}")
+    table = simulator.simulate(scenario, seed, duration)
+    simulator.write_tracks_csv(table, out)
+    typer.echo(f"{out}: {len(table)} rows, {len(table.agent_names)} vehicles", err=True)
+
+
+def _register_export() -> None:
+    from gcf_export.cli import export_command
+
+    app.command("export")(clean_errors(export_command))
+
+
+_register_export()
+
+
+def main() -> None:  # pragma: no cover - console entry
+    app(prog_name="gcf")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,43 @@
+"""ETH/UCY in the Social-GAN leave-one-scene-out split (``$GCF_DATA_DIR/eth_ucy``, see SOURCE.md).
+
+Files are tab-separated ``frame ped x y`` in metres. As in the standard protocol, windows run over
+consecutive *unique* annotated frames, so frame-id gaps are ignored: each unique frame becomes
+one 0.4 s step.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from gcf_rt.errors import GcfError
+from gcf_rt.tracks import ColumnMap, TrackTable, read_tracks_csv, table_from_arrays
+
+SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
+SPLITS = ("train", "val", "test")
+STEP_S = 0.4  # annotation interval of every ETH/UCY file (2.5 Hz)
+
+
+def data_root() -> Path:
+    """``$GCF_DATA_DIR`` (default ``../shared/data``, relative to the working directory)."""
+    return Path(os.environ.get("GCF_DATA_DIR", "../shared/data"))
+
+
+def split_files(scene: str, split: str, root: Path | None = None) -> list[Path]:
+    if scene not in SCENES:
+        raise GcfError(f"unknown ETH/UCY scene {scene!r}; choose from {list(SCENES)}")
+    folder = (root or data_root()) / "eth_ucy" / scene / split
+    files = sorted(folder.glob("*.txt"))
+    if not files:
+        raise GcfError(f"no ETH/UCY files in {folder}; set GCF_DATA_DIR to the folder that "
+                       "holds eth_ucy/")
+    return files
+
+
+def read_recording(path: Path) -> TrackTable:
+    """One recording, with time = rank of the unique frame x 0.4 s."""
+    raw = read_tracks_csv(path, ColumnMap(time="0", agent="1", x="2", y="3"), header=False)
+    _, rank = np.unique(raw.time, return_inverse=True)
+    return table_from_arrays(rank * STEP_S, raw.agent_names[raw.agent], raw.xy,
+                             source=str(path), lines=raw.line)

@@ -1,0 +1,77 @@
+"""Scenes for a split of any configured source: ETH/UCY, the synthetic ramp, or track CSVs.
+
+Each recording (file or synthetic seed) is resampled and windowed on its own, so that agents of
+different recordings never meet. Built scenes are cached as arrays (see `cache`).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from gcf_rt.errors import GcfError
+from gcf_rt.scene import Scenes, build_scenes
+from gcf_rt.spec import SceneSpec
+from gcf_rt.tracks import ColumnMap, TrackTable, read_tracks_csv, resample
+from gcf_train.config import DataConfig
+from gcf_train.data import cache, eth_ucy
+
+
+def recordings(config: DataConfig, split: str) -> tuple[list[str], Callable[[str], TrackTable]]:
+    """The recordings of a split, as cache-keyable names, and how to read one."""
+    if config.source == "eth_ucy":
+        return [str(p) for p in eth_ucy.split_files(config.scene, split)], \
+            lambda name: eth_ucy.read_recording(Path(name))
+    if config.source == "synth":
+        from gcf_train.data import synth
+
+        seeds = {"train": config.train_seeds, "val": config.val_seeds,
+                 "test": config.test_seeds}[split]
+        return [f"synth:{config.scenario}:{seed}:{config.duration_s}" for seed in seeds], \
+            lambda name: synth.simulate(config.scenario, int(name.split(":")[2]),
+                                        config.duration_s)
+    files = {"train": config.train_files, "val": config.val_files,
+             "test": config.test_files}[split]
+    if not files:
+        raise GcfError(f"data.{split}_files is empty for a csv source")
+    columns = ColumnMap(config.time_col, config.id_col, config.x_col, config.y_col)
+    return list(files), lambda name: read_tracks_csv(name, columns, time_unit=config.time_unit)
+
+
+def _recording_scenes(table: TrackTable, spec: SceneSpec, config: DataConfig,
+                      stride: int) -> Scenes:
+    grid = resample(table, spec.dt, dt_in=config.dt_in or None)
+    scenes = build_scenes(grid, spec, require_future=True)
+    return scenes.take(np.flatnonzero(scenes.step % stride == 0)) if stride > 1 else scenes
+
+
+def load_split(config: DataConfig, spec: SceneSpec, split: str) -> Scenes:
+    """Every scene (with its future) of one split, built once per recording and cached."""
+    stride = config.train_stride if split == "train" else config.eval_stride
+    names, read = recordings(config, split)
+    parts = [cache.cached_scenes(name, spec, {"dt_in": config.dt_in, "stride": stride,
+                                              "time_unit": config.time_unit,
+                                              "columns": [config.time_col, config.id_col,
+                                                          config.x_col, config.y_col]},
+                                 lambda n=name: _recording_scenes(read(n), spec, config, stride))
+             for name in names]
+    return concat_recordings(parts, spec)
+
+
+def concat_recordings(parts: list[Scenes], spec: SceneSpec) -> Scenes:
+    """Join scenes of several recordings; agent codes are offset so that they stay distinct."""
+    names, shifted, offset = [], [], 0
+    for part in parts:
+        shift = lambda a: np.where(a >= 0, a + offset, -1)  # noqa: E731
+        shifted.append(Scenes(part.target_obs, part.neighbor_obs, part.neighbor_mask,
+                              part.target_future, part.agent + offset,
+                              shift(part.neighbor_agent), part.step, part.n_dropped,
+                              part.agent_names))
+        names.append(part.agent_names)
+        offset += len(part.agent_names)
+    all_names = np.concatenate(names) if names else np.zeros(0, dtype=str)
+    return Scenes.concat(shifted, spec, all_names)
+
+
+

@@ -1,0 +1,547 @@
+"""Synthetic highway on/off-ramp traffic: the paper's drone-recorded ramp scenes, simulated.
+
+The future of a vehicle here is genuinely multimodal: it may keep its lane, change lanes, take the
+off-ramp (diverge) or merge in from the on-ramp. Only numpy; deterministic per seed.
+
+Road (metres; x along the direction of travel, y to the left, so the ramp side is -y)
+    Mainline lanes 0 (left), 1, 2 (right), 3.5 m wide, centred at y = -1.75, -5.25, -8.75, from
+    x = 0 to ``ROAD_END`` = 500 m. Lane 3 is the ramp lane: a straight auxiliary lane right of
+    lane 2 (y = -12.25) on ``[aux_start, aux_end]``; upstream of it the on-ramp and downstream the
+    off-ramp bend away to the right along the same arc (heading eased from 0 to 0.5 rad over
+    120 m), both 170 m long. Distances along lane 3 (``s``) are arc lengths, so the on-ramp spans
+    s = 0 .. aux_start and the off-ramp s = aux_end .. ROAD_END.
+
+    ``diverge``  off-ramp only: deceleration lane 220-330 m, then the ramp.
+    ``merge``    on-ramp only: the ramp joins at 170 m, the acceleration lane ends at 320 m.
+    ``mixed``    both, sharing one auxiliary lane 170-330 m (a weaving section): on-ramp vehicles
+                 always merge, exits are drawn for mainline vehicles only.
+
+Traffic
+    Poisson arrivals per source: 1400 / 1500 / 1200 veh/h on lanes 0 / 1 / 2 and 700 veh/h on the
+    on-ramp; an arrival waits off-camera until its entry has room. 60 s of warm-up run before
+    t = 0 so the road is already full when recording starts.
+
+    Cars: length 4.2-5.0 m, desired speed N(19.5, 1.5) m/s (the 70 km/h limit is 19.4 m/s),
+    acceleration 1.2-2.0 m/s^2, comfortable deceleration 1.8-2.5 m/s^2, time headway 1.0-1.6 s,
+    standstill gap 1.5-2.5 m, lane-change duration 3-4 s. Trucks (2 / 10 / 22 % of lanes 0 / 1 / 2,
+    8 % of the on-ramp): 10-14 m, N(16, 1) m/s, 0.6-0.9 m/s^2, 1.5 m/s^2, 1.6-2.2 s, 4-5 s.
+    On ramp lanes everybody drives at a ramp speed of 11.5-14 m/s (~45 km/h).
+
+    Longitudinal: IDM (exponent 4), acceleration clipped to [-9, a] m/s^2; above the desired
+    speed the free-road term brakes at no more than the comfortable deceleration, so a vehicle
+    entering the deceleration lane slows down smoothly. A vehicle changing lanes follows the
+    stricter of its leaders in both lanes and is a leader in both lanes. A merging vehicle brakes
+    for the end of the acceleration lane only once stopping there needs more than its comfortable
+    deceleration (kinematic braking, so it never runs past the end).
+
+    Lateral: MOBIL with politeness 0-0.5 and threshold 0.1-0.3 m/s^2, a 0.1 m/s^2 keep-right
+    bias, safety limit 4 m/s^2 for the new follower (up to 6 m/s^2 for a merger at the end of
+    its lane) and at least 2 m of bumper gap front and back. The lateral motion follows a
+    minimum-jerk profile over the driver's lane-change duration; 3 s must pass before the next.
+    Route: 5 / 25 / 35 % of the vehicles entering on lanes 0 / 1 / 2 intend to take the off-ramp;
+    they get a right bias (0.6 m/s^2, growing to 3.6 m/s^2 as the deceleration lane runs out)
+    and never move left, and they give up the exit if they cannot reach lane 3 before the gore.
+    Mergers get a left bias of 1 m/s^2 growing to 4 m/s^2 along the acceleration lane; mainline
+    vehicles in lane 2 near an on-ramp get a 0.3 m/s^2 courtesy bias to move left. Lane changes
+    into or out of lane 3 must finish on the straight auxiliary lane.
+
+Output
+    Recorded at ``sample_hz`` (default 10 Hz) for t in [0, duration_s); the internal step is
+    0.1 s (or one sample period if that is finer). Positions are vehicle centres with N(0, 5 cm)
+    detection noise per coordinate. Agent ids count vehicles in order of first appearance.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gcf_rt.tracks import TrackTable, table_from_arrays
+
+SCENARIOS = ("diverge", "merge", "mixed")
+
+LANE_WIDTH = 3.5
+RAMP = 3  # index of the ramp lane, right of mainline lanes 0..2
+ROAD_END = 500.0
+WARMUP_S = 60.0
+SIM_HZ = 10.0
+NOISE_M = 0.05
+
+# Ramp arc: heading eased from 0 to TURN_RAD over TURN_M metres, then straight.
+TURN_RAD = 0.5
+TURN_M = 120.0
+_ARC_STEP = 0.5
+_ARC_LENGTH = 400.0
+
+# Arrivals (veh/h) and shares, indexed by source: lanes 0, 1, 2, on-ramp.
+FLOW_VEH_H = (1400.0, 1500.0, 1200.0, 700.0)
+TRUCK_SHARE = (0.02, 0.10, 0.22, 0.08)
+EXIT_SHARE = (0.05, 0.25, 0.35, 0.0)
+
+MAX_BRAKE = 9.0       # m/s^2, physical limit of any manoeuvre
+SAFE_BRAKE = 4.0      # m/s^2 a lane change may impose on the new follower
+URGENT_BRAKE = 6.0    # ... when a merger is at the end of its lane
+MIN_GAP = 2.0         # m, bumper gap needed front and back to change lanes
+KEEP_RIGHT = 0.1      # m/s^2
+EXIT_BIAS = 0.6
+MERGE_BIAS = 1.0
+URGENCY_BIAS = 3.0
+COURTESY_BIAS = 0.3
+COURTESY_AHEAD_M = 100.0  # courtesy starts this far upstream of the on-ramp nose
+EXIT_PLAN_M = 150.0   # exit urgency builds over this distance per lane change still needed
+COOLDOWN_S = 3.0
+LC_LOOKAHEAD = 1.2    # a ramp-lane change must end within this many times v * duration
+CONFLICT_M = 40.0     # one lane change per lane pair and this stretch, per step
+
+_KEY = 10_000.0  # lane stride of the (lane, s) sort key; exceeds any s
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Which ramps a scenario has, and the straight auxiliary lane between them (m)."""
+
+    on_ramp: bool
+    off_ramp: bool
+    aux_start: float
+    aux_end: float
+
+
+LAYOUTS = {
+    "diverge": Layout(on_ramp=False, off_ramp=True, aux_start=220.0, aux_end=330.0),
+    "merge": Layout(on_ramp=True, off_ramp=False, aux_start=170.0, aux_end=320.0),
+    "mixed": Layout(on_ramp=True, off_ramp=True, aux_start=170.0, aux_end=330.0),
+}
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """Per-vehicle constants in arrival order (SI units; ``source`` is the entry lane)."""
+
+    source: np.ndarray
+    arrival: np.ndarray
+    length: np.ndarray
+    v0: np.ndarray
+    v_ramp: np.ndarray
+    accel: np.ndarray
+    decel: np.ndarray
+    headway: np.ndarray
+    gap0: np.ndarray
+    polite: np.ndarray
+    threshold: np.ndarray
+    lc_time: np.ndarray
+    exits: np.ndarray
+
+
+@dataclass
+class Cars:
+    """The vehicles on the road now; every array is indexed alike (position in ``idx``)."""
+
+    idx: np.ndarray       # vehicle number (Fleet row)
+    s: np.ndarray         # centre, arc length along the lane (m)
+    v: np.ndarray         # speed along the lane (m/s)
+    lane: np.ndarray      # current lane, or target lane while changing
+    from_lane: np.ndarray
+    lc_clock: np.ndarray  # seconds into the lane change, negative when not changing
+    cooldown: np.ndarray  # seconds until the next lane change may start
+    exits: np.ndarray     # still heading for the off-ramp
+
+    @classmethod
+    def empty(cls) -> Cars:
+        f, i = np.zeros(0), np.zeros(0, dtype=np.int64)
+        return cls(i, f, f, i, i, f, f, np.zeros(0, dtype=bool))
+
+    def take(self, keep: np.ndarray) -> Cars:
+        return Cars(*(getattr(self, name)[keep] for name in self.__dataclass_fields__))
+
+    def append(self, other: Cars) -> Cars:
+        return Cars(*(np.concatenate([getattr(self, n), getattr(other, n)])
+                      for n in self.__dataclass_fields__))
+
+    @property
+    def changing(self) -> np.ndarray:
+        return self.lc_clock >= 0.0
+
+
+class LaneIndex:
+    """Vehicles sorted by (lane, s); a vehicle changing lanes is listed in both its lanes."""
+
+    def __init__(self, cars: Cars) -> None:
+        moving = np.flatnonzero(cars.changing)
+        lane = np.concatenate([cars.lane, cars.from_lane[moving]])
+        veh = np.concatenate([np.arange(len(cars.s)), moving])
+        key = lane * _KEY + cars.s[veh]
+        order = np.argsort(key, kind="stable")
+        self.key, self.lane, self.veh = key[order], lane[order], veh[order]
+
+    def ahead(self, lane: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """The nearest vehicle in ``lane`` strictly ahead of ``s`` (-1 if none)."""
+        return self._lookup(lane, np.searchsorted(self.key, lane * _KEY + s, side="right"))
+
+    def behind(self, lane: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """The nearest vehicle in ``lane`` strictly behind ``s`` (-1 if none)."""
+        return self._lookup(lane, np.searchsorted(self.key, lane * _KEY + s, side="left") - 1)
+
+    def _lookup(self, lane: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        if self.key.size == 0:
+            return np.full(pos.shape, -1)
+        inside = (pos >= 0) & (pos < self.key.size)
+        pos = np.clip(pos, 0, self.key.size - 1)
+        return np.where(inside & (self.lane[pos] == lane), self.veh[pos], -1)
+
+
+def simulate(scenario: str, seed: int, duration_s: float = 600.0, *,
+             sample_hz: float = 10.0) -> TrackTable:
+    """Simulate ``duration_s`` seconds of one scenario and return the recorded tracks.
+
+    Rows are (t in seconds from 0, agent id, x, y in metres), sampled at ``sample_hz``.
+    """
+    if scenario not in LAYOUTS:
+        raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
+    if not (duration_s > 0 and sample_hz > 0):
+        raise ValueError("duration_s and sample_hz must be positive")
+    layout = LAYOUTS[scenario]
+    rng = np.random.default_rng(seed)
+    substeps = max(1, round(SIM_HZ / sample_hz))
+    dt = 1.0 / (sample_hz * substeps)
+    warm_samples = round(WARMUP_S * sample_hz)
+    n_samples = int(np.ceil(duration_s * sample_hz - 1e-9))
+    fleet = _draw_fleet(rng, layout, -warm_samples / sample_hz, duration_s)
+
+    queues = [np.flatnonzero(fleet.source == src) for src in range(RAMP + 1)]
+    heads = [0] * len(queues)
+    cars = Cars.empty()
+    times, ids, points = [], [], []
+    for step in range((warm_samples + n_samples) * substeps):
+        sample, sub = divmod(step, substeps)
+        t = (sample - warm_samples) / sample_hz + sub * dt
+        cars = _spawn(cars, fleet, layout, queues, heads, t)
+        if sub == 0 and sample >= warm_samples and cars.s.size:
+            times.append(np.full(cars.s.size, (sample - warm_samples) / sample_hz))
+            ids.append(cars.idx)
+            points.append(_positions(cars, fleet, layout))
+        if cars.s.size:
+            cars = _advance(cars, fleet, layout, dt)
+
+    time = np.concatenate(times) if times else np.zeros(0)
+    vehicle = np.concatenate(ids) if ids else np.zeros(0, dtype=np.int64)
+    xy = np.concatenate(points) if points else np.zeros((0, 2))
+    xy = xy + rng.normal(0.0, NOISE_M, xy.shape)
+    return table_from_arrays(time, _by_first_appearance(vehicle), xy,
+                             source=f"synth:{scenario}:{seed}")
+
+
+def write_tracks_csv(table: TrackTable, path: str | Path) -> None:
+    """Write a track table as CSV with header ``t,agent_id,x,y`` (t in seconds, x/y in metres)."""
+    names = table.agent_names[table.agent]
+    rows = (f"{t:.3f},{a},{x:.4f},{y:.4f}\n"
+            for t, a, (x, y) in zip(table.time.tolist(), names.tolist(), table.xy.tolist()))
+    with open(path, "w", encoding="utf-8", newline="") as out:
+        out.write("t,agent_id,x,y\n")
+        out.writelines(rows)
+
+
+def _draw_fleet(rng: np.random.Generator, layout: Layout, t0: float, t1: float) -> Fleet:
+    """Poisson arrivals on every source of ``layout`` over [t0, t1), with their drivers."""
+    sources, arrivals = [], []
+    for src, flow in enumerate(FLOW_VEH_H):
+        if src == RAMP and not layout.on_ramp:
+            continue
+        count = rng.poisson(flow / 3600.0 * (t1 - t0))
+        sources.append(np.full(count, src))
+        arrivals.append(rng.uniform(t0, t1, count))
+    source, arrival = np.concatenate(sources), np.concatenate(arrivals)
+    order = np.argsort(arrival, kind="stable")
+    source, arrival = source[order], arrival[order]
+    n = source.size
+
+    def pick(truck_range: tuple[float, float], car_range: tuple[float, float]) -> np.ndarray:
+        return np.where(truck, rng.uniform(*truck_range, n), rng.uniform(*car_range, n))
+
+    truck = rng.random(n) < np.asarray(TRUCK_SHARE)[source]
+    v0 = np.clip(np.where(truck, rng.normal(16.0, 1.0, n), rng.normal(19.5, 1.5, n)), 13.0, 25.0)
+    exits = layout.off_ramp & (rng.random(n) < np.asarray(EXIT_SHARE)[source])
+    return Fleet(
+        source=source,
+        arrival=arrival,
+        length=pick((10.0, 14.0), (4.2, 5.0)),
+        v0=v0,
+        v_ramp=np.minimum(rng.uniform(11.5, 14.0, n), v0),
+        accel=pick((0.6, 0.9), (1.2, 2.0)),
+        decel=pick((1.5, 1.5), (1.8, 2.5)),
+        headway=pick((1.6, 2.2), (1.0, 1.6)),
+        gap0=rng.uniform(1.5, 2.5, n),
+        polite=rng.uniform(0.0, 0.5, n),
+        threshold=rng.uniform(0.1, 0.3, n),
+        lc_time=pick((4.0, 5.0), (3.0, 4.0)),
+        exits=exits,
+    )
+
+
+def _spawn(cars: Cars, fleet: Fleet, layout: Layout, queues: list[np.ndarray],
+           heads: list[int], t: float) -> Cars:
+    """Enter at s = 0 the first waiting arrival of each source whose entry has room.
+
+    It enters at the highest speed (up to its desired speed) at which IDM would not brake harder
+    than its maximum acceleration; in free flow it waits rather than enter far slower than the
+    vehicle ahead.
+    """
+    new = []
+    for src, queue in enumerate(queues):
+        if heads[src] >= queue.size or fleet.arrival[queue[heads[src]]] > t:
+            continue
+        i = queue[heads[src]]
+        v0 = fleet.v_ramp[i] if src == RAMP else fleet.v0[i]
+        speed = v0
+        in_lane = np.flatnonzero((cars.lane == src) | (cars.changing & (cars.from_lane == src)))
+        if in_lane.size:
+            last = in_lane[np.argmin(cars.s[in_lane])]
+            gap = cars.s[last] - 0.5 * (fleet.length[cars.idx[last]] + fleet.length[i])
+            trial = np.linspace(v0, 0.0, 41)
+            needed = fleet.gap0[i] + np.maximum(0.0, trial * fleet.headway[i] + trial * (
+                trial - cars.v[last]) / (2.0 * np.sqrt(fleet.accel[i] * fleet.decel[i])))
+            fits = np.flatnonzero(needed <= gap)
+            if not fits.size or trial[fits[0]] < min(cars.v[last], v0) - 3.0:
+                continue
+            speed = trial[fits[0]]
+        heads[src] += 1
+        new.append((i, speed, src))
+    if not new:
+        return cars
+    idx, speed, lane = (np.array(col) for col in zip(*new))
+    zeros = np.zeros(len(new))
+    return cars.append(Cars(idx.astype(np.int64), zeros, speed.astype(float), lane.astype(np.int64),
+                            lane.astype(np.int64), zeros - 1.0, zeros.copy(), fleet.exits[idx]))
+
+
+def _advance(cars: Cars, fleet: Fleet, layout: Layout, dt: float) -> Cars:
+    """One time step: accelerations, lane-change decisions, ballistic update, exits."""
+    drv = _drivers(fleet, cars.idx)
+    index = LaneIndex(cars)
+    v0 = np.where((cars.lane == RAMP) & (cars.exits | (cars.s < layout.aux_start)),
+                  drv.v_ramp, drv.v0)
+    acc = _accelerations(cars, drv, index, v0, layout)
+    movers, targets = _lane_changes(cars, drv, index, acc, v0, layout)
+    cars.from_lane[movers] = cars.lane[movers]
+    cars.lane[movers] = targets
+    cars.lc_clock[movers] = 0.0
+
+    v_new = np.maximum(cars.v + acc * dt, 0.0)
+    # A vehicle that stops within the step travels its braking distance, not the mean speed.
+    stop = cars.v * cars.v / (2.0 * np.maximum(-acc, 1e-9))
+    cars.s += np.where(v_new > 0.0, 0.5 * (cars.v + v_new) * dt, stop)
+    cars.v = v_new
+
+    changing = cars.changing
+    cars.lc_clock[changing] += dt
+    cars.cooldown[~changing] -= dt
+    done = changing & (cars.lc_clock >= drv.lc_time)
+    cars.lc_clock[done] = -1.0
+    cars.from_lane[done] = cars.lane[done]
+    cars.cooldown[done] = COOLDOWN_S
+    # An exiter that can no longer reach the ramp lane before the gore stays on the mainline.
+    cars.exits &= ~((cars.lane < RAMP)
+                    & (cars.s + LC_LOOKAHEAD * cars.v * drv.lc_time > layout.aux_end))
+    gone = cars.s > ROAD_END
+    return cars.take(~gone) if gone.any() else cars
+
+
+def _drivers(fleet: Fleet, idx: np.ndarray) -> Fleet:
+    return Fleet(*(getattr(fleet, name)[idx] for name in Fleet.__dataclass_fields__))
+
+
+def _idm(v: np.ndarray, v0: np.ndarray, a: np.ndarray, b: np.ndarray, headway: np.ndarray,
+         gap0: np.ndarray, gap: np.ndarray, dv: np.ndarray) -> np.ndarray:
+    """IDM acceleration for bumper gap ``gap`` (inf: free road) and approach rate ``dv``."""
+    wanted = gap0 + np.maximum(0.0, v * headway + v * dv / (2.0 * np.sqrt(a * b)))
+    free = np.maximum(a * (1.0 - (v / v0) ** 4), -b)
+    return free - a * (wanted / np.maximum(gap, 0.01)) ** 2
+
+
+def _bumper_gap(cars: Cars, drv: Fleet, back: np.ndarray, front: np.ndarray) -> np.ndarray:
+    """Gap between the rear of ``front`` and the front of ``back`` (inf where either is -1)."""
+    both = (back >= 0) & (front >= 0)
+    b, f = np.where(both, back, 0), np.where(both, front, 0)
+    return np.where(both, cars.s[f] - cars.s[b] - 0.5 * (drv.length[f] + drv.length[b]), np.inf)
+
+
+def _follow(cars: Cars, drv: Fleet, f: np.ndarray, lead: np.ndarray,
+            v0: np.ndarray) -> np.ndarray:
+    """IDM acceleration of vehicles ``f`` behind ``lead`` (-1: none)."""
+    dv = np.where(lead >= 0, cars.v[f] - cars.v[np.maximum(lead, 0)], 0.0)
+    return _idm(cars.v[f], v0, drv.accel[f], drv.decel[f], drv.headway[f], drv.gap0[f],
+                _bumper_gap(cars, drv, f, lead), dv)
+
+
+def _accelerations(cars: Cars, drv: Fleet, index: LaneIndex, v0: np.ndarray,
+                   layout: Layout) -> np.ndarray:
+    everyone = np.arange(cars.s.size)
+    acc = _follow(cars, drv, everyone, index.ahead(cars.lane, cars.s), v0)
+    # Mid-change a vehicle still has to respect its leader in the lane it is leaving.
+    moving = np.flatnonzero(cars.changing)
+    if moving.size:
+        behind_old = _follow(cars, drv, moving, index.ahead(cars.from_lane[moving],
+                                                            cars.s[moving]), v0[moving])
+        acc[moving] = np.minimum(acc[moving], behind_old)
+    if layout.on_ramp:
+        acc = np.minimum(acc, _lane_end_braking(cars, drv, v0, layout))
+    return np.maximum(acc, -MAX_BRAKE)
+
+
+def _lane_end_braking(cars: Cars, drv: Fleet, v0: np.ndarray, layout: Layout) -> np.ndarray:
+    """Braking of mergers for the end of the acceleration lane (inf for everyone else).
+
+    Kinematic braking once stopping needs more than the comfortable deceleration, and IDM's
+    standstill term to hold them at the end.
+    """
+    merging = (cars.lane == RAMP) & ~cars.exits
+    gap = layout.aux_end - cars.s - 0.5 * drv.length
+    hold = _idm(cars.v, v0, drv.accel, drv.decel, np.zeros_like(gap), drv.gap0, gap,
+                np.zeros_like(gap))
+    need = cars.v * cars.v / (2.0 * np.maximum(gap - drv.gap0, 0.1))
+    brake = np.minimum(hold, np.where(need > drv.decel, -need, np.inf))
+    return np.where(merging, brake, np.inf)
+
+
+def _lane_changes(cars: Cars, drv: Fleet, index: LaneIndex, acc: np.ndarray, v0: np.ndarray,
+                  layout: Layout) -> tuple[np.ndarray, np.ndarray]:
+    """Vehicles that start a lane change now, and their target lanes (MOBIL)."""
+    best = np.full(cars.s.size, -np.inf)
+    target = np.zeros(cars.s.size, dtype=np.int64)
+    ready = ~cars.changing & (cars.cooldown <= 0.0)
+    for side in (-1, 1):
+        tgt = cars.lane + side
+        cand = np.flatnonzero(ready & _allowed(cars, drv, tgt, side, layout))
+        if not cand.size:
+            continue
+        gain = (_mobil_gain(cars, drv, index, acc, v0, cand, tgt[cand], layout)
+                + _route_bias(cars, cand, side, layout) - drv.threshold[cand])
+        better = gain > best[cand]
+        best[cand[better]] = gain[better]
+        target[cand[better]] = tgt[cand[better]]
+    chosen = np.flatnonzero(best > 0.0)
+    return _without_conflicts(chosen, target[chosen], cars.lane[chosen], cars.s[chosen],
+                              best[chosen])
+
+
+def _allowed(cars: Cars, drv: Fleet, tgt: np.ndarray, side: int, layout: Layout) -> np.ndarray:
+    """Lanes that exist and routes that permit the change; ramp-lane changes end on the straight."""
+    on_aux = ((cars.s >= layout.aux_start)
+              & (cars.s + LC_LOOKAHEAD * cars.v * drv.lc_time <= layout.aux_end))
+    ok = (tgt >= 0) & (tgt <= RAMP)
+    ok &= (tgt != RAMP) | (cars.exits & on_aux)
+    ok &= (cars.lane != RAMP) | (~cars.exits & on_aux)
+    if side < 0:
+        ok &= ~cars.exits
+    return ok
+
+
+def _mobil_gain(cars: Cars, drv: Fleet, index: LaneIndex, acc: np.ndarray, v0: np.ndarray,
+                cand: np.ndarray, tgt: np.ndarray, layout: Layout) -> np.ndarray:
+    """MOBIL incentive of moving ``cand`` to ``tgt``; -inf where the change is unsafe."""
+    s, lane = cars.s[cand], cars.lane[cand]
+    lead, follow = index.ahead(tgt, s), index.behind(tgt, s)
+    acc_self = _follow(cars, drv, cand, lead, v0[cand])
+    # The new follower would get the changer as its leader ...
+    has_f = follow >= 0
+    f = np.where(has_f, follow, cand)
+    acc_f = np.where(has_f, _follow(cars, drv, f, cand, v0[f]), 0.0)
+    # ... and the old follower the changer's current leader.
+    old = index.behind(lane, s)
+    has_o = old >= 0
+    o = np.where(has_o, old, cand)
+    acc_o = np.where(has_o, _follow(cars, drv, o, index.ahead(lane, s), v0[o]), 0.0)
+
+    limit = SAFE_BRAKE
+    if layout.on_ramp:  # a merger running out of lane accepts a harder cut-in
+        progress = np.clip((s - layout.aux_start) / (layout.aux_end - layout.aux_start), 0, 1)
+        urgent = (lane == RAMP) & ~cars.exits[cand]
+        limit = SAFE_BRAKE + np.where(urgent, (URGENT_BRAKE - SAFE_BRAKE) * progress, 0.0)
+    safe = ((_bumper_gap(cars, drv, cand, lead) > MIN_GAP)
+            & (_bumper_gap(cars, drv, follow, cand) > MIN_GAP)
+            & (acc_self > -limit) & (acc_f > -limit))
+    others = (acc_f - np.where(has_f, acc[f], 0.0)) + (acc_o - np.where(has_o, acc[o], 0.0))
+    return np.where(safe, acc_self - acc[cand] + drv.polite[cand] * others, -np.inf)
+
+
+def _route_bias(cars: Cars, cand: np.ndarray, side: int, layout: Layout) -> np.ndarray:
+    """Extra incentive (m/s^2) towards the lane a vehicle's route or courtesy asks for."""
+    s, lane, exits = cars.s[cand], cars.lane[cand], cars.exits[cand]
+    if side > 0:
+        changes_left = np.maximum(RAMP - lane, 1)
+        urgency = np.clip(1.0 - (layout.aux_end - s) / (changes_left * EXIT_PLAN_M), 0.0, 1.0)
+        return np.where(exits, EXIT_BIAS + URGENCY_BIAS * urgency, KEEP_RIGHT)
+    progress = np.clip((s - layout.aux_start) / (layout.aux_end - layout.aux_start), 0.0, 1.0)
+    courtesy = (layout.on_ramp & (lane == RAMP - 1)
+                & (s >= layout.aux_start - COURTESY_AHEAD_M) & (s <= layout.aux_end))
+    return np.where(lane == RAMP, MERGE_BIAS + URGENCY_BIAS * progress,
+                    np.where(courtesy, COURTESY_BIAS, 0.0))
+
+
+def _without_conflicts(veh: np.ndarray, tgt: np.ndarray, lane: np.ndarray, s: np.ndarray,
+                       gain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Keep the strongest of simultaneous changes that involve a common lane nearby.
+
+    The safety check saw the road before this step, so two vehicles must not claim one gap.
+    """
+    lo, hi = np.minimum(lane, tgt), np.maximum(lane, tgt)
+    kept: list[int] = []
+    for i in np.argsort(-gain):
+        if all(abs(s[i] - s[j]) > CONFLICT_M or max(lo[i], lo[j]) > min(hi[i], hi[j])
+               for j in kept):
+            kept.append(int(i))
+    keep = np.array(kept, dtype=np.int64)
+    return veh[keep], tgt[keep]
+
+
+def _positions(cars: Cars, fleet: Fleet, layout: Layout) -> np.ndarray:
+    """Vehicle centres (x, y): lane centrelines blended by a minimum-jerk lateral profile."""
+    w = np.where(cars.changing, np.clip(cars.lc_clock / fleet.lc_time[cars.idx], 0.0, 1.0), 1.0)
+    blend = (w ** 3 * (10.0 - 15.0 * w + 6.0 * w * w))[:, None]
+    start = _lane_xy(cars.from_lane, cars.s, layout)
+    return start + blend * (_lane_xy(cars.lane, cars.s, layout) - start)
+
+
+def _lane_xy(lane: np.ndarray, s: np.ndarray, layout: Layout) -> np.ndarray:
+    """Centreline point of ``lane`` at arc length ``s``."""
+    x = s.astype(float)
+    y = -(lane + 0.5) * LANE_WIDTH
+    ramp = lane == RAMP
+    if layout.on_ramp:  # the on-ramp is the off-ramp arc mirrored in x, ending at aux_start
+        on = ramp & (s < layout.aux_start)
+        dx, dy = _along_arc(layout.aux_start - s[on])
+        x[on], y[on] = layout.aux_start - dx, y[on] + dy
+    if layout.off_ramp:
+        off = ramp & (s > layout.aux_end)
+        dx, dy = _along_arc(s[off] - layout.aux_end)
+        x[off], y[off] = layout.aux_end + dx, y[off] + dy
+    return np.stack([x, y], axis=1)
+
+
+def _ramp_arc() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Arc length u and offsets (dx, dy) of the ramp from its nose, on a fine table."""
+    u = np.arange(0.0, _ARC_LENGTH + _ARC_STEP, _ARC_STEP)
+    r = np.clip(u / TURN_M, 0.0, 1.0)
+    heading = TURN_RAD * r * r * (3.0 - 2.0 * r)
+    mid = 0.5 * (heading[1:] + heading[:-1])
+    dx = np.concatenate([[0.0], np.cumsum(np.cos(mid) * _ARC_STEP)])
+    dy = -np.concatenate([[0.0], np.cumsum(np.sin(mid) * _ARC_STEP)])
+    return u, dx, dy
+
+
+_ARC = _ramp_arc()
+
+
+def _along_arc(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    table_u, dx, dy = _ARC
+    return np.interp(u, table_u, dx), np.interp(u, table_u, dy)
+
+
+def _by_first_appearance(vehicle: np.ndarray) -> np.ndarray:
+    """Renumber vehicles 0, 1, ... in the order they first appear in the recording."""
+    if not vehicle.size:
+        return vehicle
+    _, first, inverse = np.unique(vehicle, return_index=True, return_inverse=True)
+    rank = np.empty(first.size, dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.size)
+    return rank[inverse.reshape(-1)]

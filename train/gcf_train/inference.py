@@ -1,0 +1,36 @@
+"""Batched torch inference on normalised scenes, and the constant-velocity baseline."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from gcf_rt.scene import NormalizedScenes
+from gcf_train.model import GContextFormer
+
+
+@torch.inference_mode()
+def predict_normalized(model: GContextFormer, scenes: NormalizedScenes, top_k: int,
+                       batch_size: int = 512) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Trajectories [B, k, T, 2] (target frame), probabilities [B, k], mode indices [B, k]."""
+    was_training = model.training
+    model.eval()
+    outs = []
+    for lo in range(0, scenes.target_obs.shape[0], batch_size):
+        hi = lo + batch_size
+        traj, prob, index, _ = model.predict(torch.from_numpy(scenes.target_obs[lo:hi]),
+                                             torch.from_numpy(scenes.neighbor_obs[lo:hi]),
+                                             torch.from_numpy(scenes.neighbor_mask[lo:hi]), top_k)
+        outs.append((traj.numpy(), prob.numpy(), index.numpy()))
+    model.train(was_training)
+    if not outs:
+        t = model.spec.t_pred
+        return np.zeros((0, top_k, t, 2), np.float32), np.zeros((0, top_k), np.float32), \
+            np.zeros((0, top_k), np.int64)
+    return tuple(np.concatenate(parts) for parts in zip(*outs))
+
+
+def constant_velocity(target_obs: np.ndarray, t_pred: int) -> np.ndarray:
+    """Extrapolate the last observed step [B, T_obs, 2] -> one mode [B, 1, T_pred, 2]."""
+    velocity = target_obs[:, -1] - target_obs[:, -2]
+    steps = np.arange(1, t_pred + 1)[None, :, None]
+    return (target_obs[:, -1:, :] + steps * velocity[:, None, :])[:, None]

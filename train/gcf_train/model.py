@@ -1,0 +1,101 @@
+"""GContextFormer: one model class whose encoder and decoder are config switches.
+
+Base = standard/standard (TUTR-style), G-MAE = mae/standard, G-HID = standard/hid, GCF = mae/hid.
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from gcf_rt.spec import SceneSpec
+from gcf_train.config import ModelConfig
+from gcf_train.modules.hid import HierarchicalInteractionLayer
+from gcf_train.modules.mae import MotionAwareEncoderLayer
+from gcf_train.modules.transformer import CrossAttentionDecoderLayer, SelfAttentionEncoderLayer
+
+
+class GContextFormer(nn.Module):
+    """Map-free multimodal trajectory predictor (paper Fig. 1).
+
+    Inputs are in the normalised target frame: ``target_obs`` [B, T_obs, 2], ``neighbor_obs``
+    [B, N, T_obs, 2], ``neighbor_mask`` [B, N]. The K motion modes [K, T_pred, 2] are a buffer
+    (saved with the weights and constant in an export).
+    """
+
+    def __init__(self, config: ModelConfig, spec: SceneSpec, modes: torch.Tensor) -> None:
+        super().__init__()
+        if modes.shape != (config.k_modes, spec.t_pred, 2):
+            raise ValueError(f"modes shape {tuple(modes.shape)} != "
+                             f"({config.k_modes}, {spec.t_pred}, 2)")
+        self.config, self.spec = config, spec
+        d, h, f, p = config.d_model, config.heads, config.ffn_mult, config.dropout
+        self.register_buffer("modes", modes.float())
+        self.mode_embedding = nn.Linear(2 * (spec.t_obs + spec.t_pred), d)  # eq. (5)
+        encoder = MotionAwareEncoderLayer if config.encoder == "mae" else SelfAttentionEncoderLayer
+        self.encoder = nn.ModuleList(encoder(d, h, f, p) for _ in range(config.encoder_layers))
+        self.neighbor_embedding = nn.Linear(2 * spec.t_obs, d)  # eq. (11)
+        if config.decoder == "hid":
+            layers = [HierarchicalInteractionLayer(d, h, f, p, config.lambda_min,
+                                                   config.lambda_max, config.gate)
+                      for _ in range(config.decoder_layers)]
+        else:
+            layers = [CrossAttentionDecoderLayer(d, h, f, p) for _ in range(config.decoder_layers)]
+        self.decoder = nn.ModuleList(layers)
+        self.classifier = nn.Linear(d, 1)  # eq. (20)
+        self.regressor = nn.Linear(d, 2 * spec.t_pred)  # eq. (22): offsets from the mode
+
+    def encode(self, target_obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, list[dict]]:
+        """Mode tokens (eq. 4) -> encoded features C_en [B, K, d] and class scores [B, K]."""
+        b, k = target_obs.shape[0], self.modes.shape[0]
+        history = target_obs.reshape(b, 1, -1).expand(b, k, -1)
+        modes = self.modes.reshape(1, k, -1).expand(b, k, -1)
+        x = self.mode_embedding(torch.cat([history, modes], dim=-1))
+        maps = []
+        for layer in self.encoder:
+            x, layer_maps = layer(x)
+            maps.append(layer_maps)
+        return x, self.classifier(x).squeeze(-1), maps
+
+    def decode(self, features: torch.Tensor, mode_index: torch.Tensor, neighbor_obs: torch.Tensor,
+               neighbor_mask: torch.Tensor) -> tuple[torch.Tensor, list[dict]]:
+        """Selected mode features [B, M, d] with their indices [B, M] -> trajectories
+        [B, M, T_pred, 2] (mode plus regressed offset, eqs. 21-22)."""
+        b, n = neighbor_obs.shape[:2]
+        neighbors = self.neighbor_embedding(neighbor_obs.reshape(b, n, -1))
+        x, maps = features, []
+        for layer in self.decoder:
+            x, layer_maps = layer(x, neighbors, neighbor_mask)
+            maps.append(layer_maps)
+        offsets = self.regressor(x).reshape(b, x.shape[1], self.spec.t_pred, 2)
+        return self.modes[mode_index] + offsets, maps
+
+    def forward(self, target_obs: torch.Tensor, neighbor_obs: torch.Tensor,
+                neighbor_mask: torch.Tensor, mode_index: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Training pass: decode the given mode per scene (the one closest to the ground truth).
+
+        Returns the trajectory [B, T_pred, 2] and the scores over all K modes [B, K].
+        """
+        features, scores, _ = self.encode(target_obs)
+        index = mode_index.reshape(-1, 1)
+        chosen = torch.gather(features, 1, index.unsqueeze(-1).expand(-1, 1, features.shape[-1]))
+        trajectory, _ = self.decode(chosen, index, neighbor_obs, neighbor_mask)
+        return trajectory[:, 0], scores
+
+    def predict(self, target_obs: torch.Tensor, neighbor_obs: torch.Tensor,
+                neighbor_mask: torch.Tensor, top_k: int
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        """Inference: the top-k modes by score, decoded in parallel (section 2.4.1).
+
+        Returns trajectories [B, k, T_pred, 2] sorted by probability, probabilities [B, k]
+        (softmax over the kept scores), mode indices [B, k], and the attention maps.
+        """
+        features, scores, encoder_maps = self.encode(target_obs)
+        top_scores, index = torch.topk(scores, top_k, dim=-1)
+        chosen = torch.gather(features, 1, index.unsqueeze(-1).expand(-1, -1, features.shape[-1]))
+        trajectories, decoder_maps = self.decode(chosen, index, neighbor_obs, neighbor_mask)
+        maps = {f"encoder{i}_{name}": m for i, layer in enumerate(encoder_maps)
+                for name, m in layer.items()}
+        maps.update({f"decoder{i}_{name}": m for i, layer in enumerate(decoder_maps)
+                     for name, m in layer.items()})
+        return trajectories, torch.softmax(top_scores, dim=-1), index, maps

@@ -1,0 +1,34 @@
+"""Standard transformer layers: the TUTR-style Base encoder and decoder (section 3.3)."""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from gcf_train.layers.attention import MultiHeadAttention
+from gcf_train.layers.feedforward import FeedForward
+
+
+class CrossAttentionDecoderLayer(nn.Module):
+    """Queries attend to (masked) keys, residual + LayerNorm, then the feed-forward block."""
+
+    def __init__(self, d_model: int, heads: int, ffn_mult: int, dropout: float) -> None:
+        super().__init__()
+        self.cross = MultiHeadAttention(d_model, heads, dropout)
+        self.norm = nn.LayerNorm(d_model)
+        self.dropout = nn.Dropout(dropout)
+        self.ffn = FeedForward(d_model, ffn_mult, dropout)
+
+    def forward(self, modes: torch.Tensor, neighbors: torch.Tensor,
+                mask: torch.Tensor | None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """modes [B, M, d], neighbors [B, N, d], mask [B, N] -> [B, M, d], {"cross_standard"}."""
+        attended, weights = self.cross(modes, neighbors, mask)
+        x = self.norm(modes + self.dropout(attended))
+        return self.ffn(x), {"cross_standard": weights}
+
+
+class SelfAttentionEncoderLayer(CrossAttentionDecoderLayer):
+    """Pairwise self-attention among the K mode tokens (the same block, keys = queries)."""
+
+    def forward(self, tokens: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        x, maps = super().forward(tokens, tokens, None)
+        return x, {"self_attention": maps["cross_standard"]}
