@@ -12,7 +12,8 @@ from gcf_rt.errors import GcfError
 
 def export_command(ckpt: Path = typer.Option(..., help="Checkpoint to export (best.pt)."),
                    out: Path = typer.Option(Path("model.onnx"), help="ONNX file to write."),
-                   top_k: int = typer.Option(20, help="Modes kept in the graph (fixed)."),
+                   top_k: Optional[int] = typer.Option(None, help="Modes kept in the graph "
+                                                       "(fixed; default: the checkpoint's, 20)."),
                    n_max: Optional[int] = typer.Option(None, help="Padded neighbour slots "
                                                        "(default: the checkpoint's N_max)."),
                    opset: int = typer.Option(DEFAULT_OPSET, help="ONNX opset."),
@@ -28,7 +29,7 @@ def export_command(ckpt: Path = typer.Option(..., help="Checkpoint to export (be
     result = export(load_checkpoint(ckpt), out, top_k=top_k, n_max=n_max, opset=opset,
                     with_attention=with_attention, quantize=quantize)
     typer.echo(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB, variant "
-               f"{result.metadata.variant}, top-k {top_k}, N_max {result.metadata.n_max})")
+               f"{result.metadata.variant}, top-k {result.metadata.top_k}, N_max {result.metadata.n_max})")
     for line in result.report.lines():
         typer.echo(line)
     if result.int8_path is not None:

@@ -10,7 +10,8 @@ import onnxruntime as ort
 from gcf_export import quantize as int8
 from gcf_export.graph import InferenceGraph
 from gcf_export.verify import VerifyReport, verify
-from gcf_export.writer import DEFAULT_OPSET, attach_metadata, trace_to_onnx, write_model
+from gcf_export.writer import (DEFAULT_OPSET, attach_metadata, check_writable, trace_to_onnx,
+                               write_model)
 from gcf_rt.errors import GcfError
 from gcf_rt.metadata import ModelMetadata
 from gcf_rt.scene import NormalizedScenes, normalize
@@ -51,10 +52,11 @@ def validation_scenes(ckpt: Checkpoint, n_max: int) -> NormalizedScenes:
     return normalize(scenes.take(np.sort(pick)))
 
 
-def export(ckpt: Checkpoint, out: Path, *, top_k: int = 20, n_max: int | None = None,
+def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int | None = None,
            opset: int = DEFAULT_OPSET, with_attention: bool = False,
            quantize: str | None = None) -> ExportResult:
     k_modes = ckpt.config.model.k_modes
+    top_k = top_k or ckpt.config.model.top_k
     if not 1 <= top_k <= k_modes:
         raise GcfError(f"--top-k {top_k} must be between 1 and the model's K={k_modes}")
     n_max = n_max or ckpt.spec.n_max
@@ -62,6 +64,7 @@ def export(ckpt: Checkpoint, out: Path, *, top_k: int = 20, n_max: int | None = 
         raise GcfError(f"--n-max {n_max} leaves no neighbour slot")
     if quantize not in (None, "int8"):
         raise GcfError(f"--quantize {quantize!r}: only 'int8' is supported")
+    check_writable(out)
     model = ckpt.model.eval()
     model.spec = replace(ckpt.spec, n_max=n_max)  # the padded width the graph is traced with
     metadata = metadata_for(ckpt, top_k, n_max, with_attention)

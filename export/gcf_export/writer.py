@@ -38,12 +38,20 @@ def attach_metadata(proto: onnx.ModelProto, metadata: ModelMetadata) -> None:
     proto.producer_version = metadata.package_version
 
 
+def check_writable(out: Path) -> None:
+    """Fail early, before tracing, when the output cannot be written."""
+    out = Path(out)
+    if not out.parent.is_dir():
+        raise GcfError("output folder does not exist", path=str(out.parent))
+    if not os.access(out.parent, os.W_OK) or (out.exists() and not os.access(out, os.W_OK)):
+        raise GcfError("output is not writable", path=str(out))
+
+
 def write_model(proto: onnx.ModelProto, out: Path) -> None:
     """Check the graph fully, then write a single self-contained file via a temporary rename."""
     onnx.checker.check_model(proto, full_check=True)
     out = Path(out)
-    if not out.parent.is_dir():
-        raise GcfError("output folder does not exist", path=str(out.parent))
+    check_writable(out)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
     except OSError as err:

@@ -13,7 +13,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from gcf_rt.errors import GcfError
 from gcf_rt.scene import NormalizedScenes, normalize
 from gcf_train.checkpoint import load_checkpoint, save_checkpoint
-from gcf_train.config import RunConfig
+from gcf_train.config import RunConfig, with_updates
 from gcf_train.data.sources import load_split
 from gcf_train.inference import predict_normalized
 from gcf_train.losses.objective import GcfObjective
@@ -90,9 +90,10 @@ def train(config: RunConfig, out_dir: Path, *, resume: bool = False,
     last = out_dir / "last.pt"
     if resume and last.is_file():
         state = load_checkpoint(last)
-        if state.config != config:
-            raise GcfError("--resume with a different config than the run's last.pt",
-                           path=str(last))
+        # Only the epoch budget may grow on resume; anything else would mix two experiments.
+        if with_updates(state.config, train={"epochs": config.train.epochs}) != config:
+            raise GcfError("--resume with a different config than the run's last.pt "
+                           "(only train.epochs may change)", path=str(last))
         model = state.model
         optimizer = torch.optim.Adam(model.parameters(), lr=config.train.lr)
         optimizer.load_state_dict(state.raw["optimizer"])

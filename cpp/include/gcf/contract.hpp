@@ -110,12 +110,17 @@ GridTracks resample(const TrackTable& table, double dt, std::optional<double> dt
 
 // ---- scene.py ----------------------------------------------------------------------------------
 
-// Eq. (2): mean Euclidean distance between two histories of t_obs points, world frame (summed
-// the way numpy does, so radius and tie decisions match bit for bit).
-double mean_distance(const Point* a, const Point* b, int t_obs);
+// numpy's pairwise summation (what np.sum / np.mean do along a contiguous axis); a plain loop can
+// differ in the last bit, which would move radius and tie decisions.
+double numpy_sum(const double* values, std::size_t n);
+
+// Eq. (2): mean Euclidean distance between two histories of t_obs points, world frame, summed
+// with numpy_sum so that radius and tie decisions match bit for bit. per_step is scratch.
+double mean_distance(const Point* a, const Point* b, int t_obs, std::vector<double>& per_step);
 
 // Reusable buffers for select_neighbors, so that steady-state calls do not allocate.
 struct SelectionScratch {
+    std::vector<double> per_step;
     std::vector<double> distance;
     std::vector<std::size_t> inside;
 };

@@ -251,6 +251,8 @@ def resample(table: TrackTable, dt: float, *, dt_in: float | None = None) -> Gri
     bounds = np.flatnonzero(np.diff(a_all)) + 1
     seg_agent, seg_start, seg_len, points = [], [], [], []
     for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(t_all)]])):
+        if lo == hi:  # an empty table
+            continue
         t, p = t_all[lo:hi], p_all[lo:hi]
         breaks = np.flatnonzero(is_gap(np.diff(t), dt)) + 1
         for s_lo, s_hi in zip(np.concatenate([[0], breaks]), np.concatenate([breaks, [len(t)]])):
@@ -268,7 +270,7 @@ def resample(table: TrackTable, dt: float, *, dt_in: float | None = None) -> Gri
         agent=np.array(seg_agent, dtype=np.int64),
         start=np.array(seg_start, dtype=np.int64),
         length=length,
-        offset=np.concatenate([[0], np.cumsum(length)[:-1]]).astype(np.int64),
+        offset=(np.cumsum(length) - length).astype(np.int64),
         xy=np.concatenate(points) if points else np.zeros((0, 2)),
         agent_names=table.agent_names,
     )

@@ -75,10 +75,11 @@ _ARC_STEP = 0.5
 _ARC_LENGTH = 400.0
 
 # Arrivals (veh/h) and shares, indexed by source: lanes 0, 1, 2, on-ramp.
-FLOW_VEH_H = (1400.0, 1500.0, 1200.0, 700.0)
-TRUCK_SHARE = (0.02, 0.10, 0.22, 0.08)
+FLOW_VEH_H = (1400.0, 1500.0, 1200.0, 600.0)
+TRUCK_SHARE = (0.01, 0.06, 0.16, 0.06)
 EXIT_SHARE = (0.05, 0.25, 0.35, 0.0)
 
+ENTRY_BRAKE = 0.5     # m/s^2, the most an entering vehicle may have to brake
 MAX_BRAKE = 9.0       # m/s^2, physical limit of any manoeuvre
 SAFE_BRAKE = 4.0      # m/s^2 a lane change may impose on the new follower
 URGENT_BRAKE = 6.0    # ... when a merger is at the end of its lane
@@ -90,8 +91,11 @@ URGENCY_BIAS = 3.0
 COURTESY_BIAS = 0.3
 COURTESY_AHEAD_M = 100.0  # courtesy starts this far upstream of the on-ramp nose
 EXIT_PLAN_M = 150.0   # exit urgency builds over this distance per lane change still needed
+YIELD_POLITENESS = 0.2  # drivers at least this polite yield to mergers
+YIELD_BRAKE = 1.0     # m/s^2, the most a yielding driver brakes for a merger
 COOLDOWN_S = 3.0
-LC_LOOKAHEAD = 1.2    # a ramp-lane change must end within this many times v * duration
+EXIT_COOLDOWN_S = 1.0  # ... for a driver heading for the exit
+GORE_SLACK_M = 30.0   # a change onto the off-ramp may end this far past the gore
 CONFLICT_M = 40.0     # one lane change per lane pair and this stretch, per step
 
 _KEY = 10_000.0  # lane stride of the (lane, s) sort key; exceeds any s
@@ -108,7 +112,7 @@ class Layout:
 
 
 LAYOUTS = {
-    "diverge": Layout(on_ramp=False, off_ramp=True, aux_start=220.0, aux_end=330.0),
+    "diverge": Layout(on_ramp=False, off_ramp=True, aux_start=180.0, aux_end=330.0),
     "merge": Layout(on_ramp=True, off_ramp=False, aux_start=170.0, aux_end=320.0),
     "mixed": Layout(on_ramp=True, off_ramp=True, aux_start=170.0, aux_end=330.0),
 }
@@ -174,9 +178,14 @@ class LaneIndex:
         order = np.argsort(key, kind="stable")
         self.key, self.lane, self.veh = key[order], lane[order], veh[order]
 
-    def ahead(self, lane: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """The nearest vehicle in ``lane`` strictly ahead of ``s`` (-1 if none)."""
-        return self._lookup(lane, np.searchsorted(self.key, lane * _KEY + s, side="right"))
+    def ahead(self, lane: np.ndarray, s: np.ndarray, *, level: bool = False) -> np.ndarray:
+        """The nearest vehicle in ``lane`` ahead of ``s`` (-1 if none).
+
+        ``level`` also counts one exactly level with ``s``: for another lane, where it is in the
+        way (two vehicles enter side by side at s = 0), not for one's own lane, where it is oneself.
+        """
+        side = "left" if level else "right"
+        return self._lookup(lane, np.searchsorted(self.key, lane * _KEY + s, side=side))
 
     def behind(self, lane: np.ndarray, s: np.ndarray) -> np.ndarray:
         """The nearest vehicle in ``lane`` strictly behind ``s`` (-1 if none)."""
@@ -269,10 +278,10 @@ def _draw_fleet(rng: np.random.Generator, layout: Layout, t0: float, t1: float) 
         v_ramp=np.minimum(rng.uniform(11.5, 14.0, n), v0),
         accel=pick((0.6, 0.9), (1.2, 2.0)),
         decel=pick((1.5, 1.5), (1.8, 2.5)),
-        headway=pick((1.6, 2.2), (1.0, 1.6)),
+        headway=pick((1.4, 2.0), (0.9, 1.4)),
         gap0=rng.uniform(1.5, 2.5, n),
         polite=rng.uniform(0.0, 0.5, n),
-        threshold=rng.uniform(0.1, 0.3, n),
+        threshold=rng.uniform(0.4, 1.0, n),
         lc_time=pick((4.0, 5.0), (3.0, 4.0)),
         exits=exits,
     )
@@ -282,9 +291,9 @@ def _spawn(cars: Cars, fleet: Fleet, layout: Layout, queues: list[np.ndarray],
            heads: list[int], t: float) -> Cars:
     """Enter at s = 0 the first waiting arrival of each source whose entry has room.
 
-    It enters at the highest speed (up to its desired speed) at which IDM would not brake harder
-    than its maximum acceleration; in free flow it waits rather than enter far slower than the
-    vehicle ahead.
+    It enters at the highest speed between the speed of the vehicle ahead and its own desired
+    speed at which IDM would brake no harder than ``ENTRY_BRAKE``, and waits while there is none:
+    entering closer would start a braking wave at the edge of the view.
     """
     new = []
     for src, queue in enumerate(queues):
@@ -297,11 +306,13 @@ def _spawn(cars: Cars, fleet: Fleet, layout: Layout, queues: list[np.ndarray],
         if in_lane.size:
             last = in_lane[np.argmin(cars.s[in_lane])]
             gap = cars.s[last] - 0.5 * (fleet.length[cars.idx[last]] + fleet.length[i])
-            trial = np.linspace(v0, 0.0, 41)
-            needed = fleet.gap0[i] + np.maximum(0.0, trial * fleet.headway[i] + trial * (
-                trial - cars.v[last]) / (2.0 * np.sqrt(fleet.accel[i] * fleet.decel[i])))
-            fits = np.flatnonzero(needed <= gap)
-            if not fits.size or trial[fits[0]] < min(cars.v[last], v0) - 3.0:
+            trial = np.linspace(v0, min(v0, cars.v[last]), 21)
+            one = np.ones_like(trial)
+            acc = _idm(trial, v0 * one, fleet.accel[i] * one, fleet.decel[i] * one,
+                       fleet.headway[i] * one, fleet.gap0[i] * one, gap * one,
+                       trial - cars.v[last])
+            fits = np.flatnonzero(acc >= -ENTRY_BRAKE)
+            if gap <= fleet.gap0[i] or not fits.size:
                 continue
             speed = trial[fits[0]]
         heads[src] += 1
@@ -338,10 +349,10 @@ def _advance(cars: Cars, fleet: Fleet, layout: Layout, dt: float) -> Cars:
     done = changing & (cars.lc_clock >= drv.lc_time)
     cars.lc_clock[done] = -1.0
     cars.from_lane[done] = cars.lane[done]
-    cars.cooldown[done] = COOLDOWN_S
+    cars.cooldown[done] = np.where(cars.exits[done], EXIT_COOLDOWN_S, COOLDOWN_S)
     # An exiter that can no longer reach the ramp lane before the gore stays on the mainline.
-    cars.exits &= ~((cars.lane < RAMP)
-                    & (cars.s + LC_LOOKAHEAD * cars.v * drv.lc_time > layout.aux_end))
+    cars.exits &= ((cars.lane == RAMP)
+                   | (cars.s + cars.v * drv.lc_time <= layout.aux_end + GORE_SLACK_M))
     gone = cars.s > ROAD_END
     return cars.take(~gone) if gone.any() else cars
 
@@ -385,6 +396,7 @@ def _accelerations(cars: Cars, drv: Fleet, index: LaneIndex, v0: np.ndarray,
         acc[moving] = np.minimum(acc[moving], behind_old)
     if layout.on_ramp:
         acc = np.minimum(acc, _lane_end_braking(cars, drv, v0, layout))
+    acc = np.minimum(acc, _gap_seeking(cars, drv, index, v0, layout))
     return np.maximum(acc, -MAX_BRAKE)
 
 
@@ -401,6 +413,43 @@ def _lane_end_braking(cars: Cars, drv: Fleet, v0: np.ndarray, layout: Layout) ->
     need = cars.v * cars.v / (2.0 * np.maximum(gap - drv.gap0, 0.1))
     brake = np.minimum(hold, np.where(need > drv.decel, -need, np.inf))
     return np.where(merging, brake, np.inf)
+
+
+def _gap_seeking(cars: Cars, drv: Fleet, index: LaneIndex, v0: np.ndarray,
+                 layout: Layout) -> np.ndarray:
+    """Gentle braking that makes room for route lane changes (inf where it does not apply).
+
+    A vehicle that must change lanes (a merger on the acceleration lane, an exiter within reach
+    of the gore) keeps behind the vehicle ahead in the lane it needs, braking at most
+    comfortably; a courteous lane-2 driver does the same, at most ``YIELD_BRAKE``, for a merger
+    ahead of it. Each only looks ahead, so none waits on another.
+    """
+    out = np.full(cars.s.size, np.inf)
+    steady = ~cars.changing
+    on_aux = steady & (cars.s >= layout.aux_start) & (cars.s <= layout.aux_end)
+    merger = on_aux & (cars.lane == RAMP) & ~cars.exits
+    exiter = steady & cars.exits & (cars.lane < RAMP) & (_exit_urgency(cars, layout) > 0.0)
+    seek = np.flatnonzero(merger | exiter)
+    if seek.size:
+        need = np.where(merger[seek], RAMP - 1, cars.lane[seek] + 1)
+        lead = index.ahead(need, cars.s[seek])
+        # Lane 3 upstream of the auxiliary lane is the on-ramp, not beside the mainline.
+        lead = np.where((need == RAMP) & (cars.s[np.maximum(lead, 0)] < layout.aux_start), -1,
+                        lead)
+        out[seek] = np.maximum(_follow(cars, drv, seek, lead, v0[seek]), -drv.decel[seek])
+    y = np.flatnonzero(on_aux & (cars.lane == RAMP - 1) & (drv.polite > YIELD_POLITENESS))
+    if y.size and layout.on_ramp:
+        lead = index.ahead(np.full(y.size, RAMP), cars.s[y])
+        yields = (lead >= 0) & merger[np.maximum(lead, 0)]
+        out[y] = np.where(yields, np.maximum(_follow(cars, drv, y, lead, v0[y]), -YIELD_BRAKE),
+                          np.inf)
+    return out
+
+
+def _exit_urgency(cars: Cars, layout: Layout) -> np.ndarray:
+    """0 .. 1 as the road left for the lane changes an exiter still needs runs out."""
+    changes_left = np.maximum(RAMP - cars.lane, 1)
+    return np.clip(1.0 - (layout.aux_end - cars.s) / (changes_left * EXIT_PLAN_M), 0.0, 1.0)
 
 
 def _lane_changes(cars: Cars, drv: Fleet, index: LaneIndex, acc: np.ndarray, v0: np.ndarray,
@@ -425,22 +474,29 @@ def _lane_changes(cars: Cars, drv: Fleet, index: LaneIndex, acc: np.ndarray, v0:
 
 
 def _allowed(cars: Cars, drv: Fleet, tgt: np.ndarray, side: int, layout: Layout) -> np.ndarray:
-    """Lanes that exist and routes that permit the change; ramp-lane changes end on the straight."""
-    on_aux = ((cars.s >= layout.aux_start)
-              & (cars.s + LC_LOOKAHEAD * cars.v * drv.lc_time <= layout.aux_end))
+    """Lanes that exist and routes that permit the change."""
     ok = (tgt >= 0) & (tgt <= RAMP)
-    ok &= (tgt != RAMP) | (cars.exits & on_aux)
-    ok &= (cars.lane != RAMP) | (~cars.exits & on_aux)
+    ok &= (tgt != RAMP) | (cars.exits & _ramp_window(cars, drv, layout, GORE_SLACK_M))
+    ok &= (cars.lane != RAMP) | (~cars.exits & _ramp_window(cars, drv, layout, 0.0))
     if side < 0:
         ok &= ~cars.exits
     return ok
+
+
+def _ramp_window(cars: Cars, drv: Fleet, layout: Layout, slack: float) -> np.ndarray:
+    """Whether a change to or from lane 3 started now ends by ``slack`` past the auxiliary lane.
+
+    Beyond that lane 3 is the ramp's curve, or nothing where the acceleration lane ends.
+    """
+    return ((cars.s >= layout.aux_start)
+            & (cars.s + cars.v * drv.lc_time <= layout.aux_end + slack))
 
 
 def _mobil_gain(cars: Cars, drv: Fleet, index: LaneIndex, acc: np.ndarray, v0: np.ndarray,
                 cand: np.ndarray, tgt: np.ndarray, layout: Layout) -> np.ndarray:
     """MOBIL incentive of moving ``cand`` to ``tgt``; -inf where the change is unsafe."""
     s, lane = cars.s[cand], cars.lane[cand]
-    lead, follow = index.ahead(tgt, s), index.behind(tgt, s)
+    lead, follow = index.ahead(tgt, s, level=True), index.behind(tgt, s)
     acc_self = _follow(cars, drv, cand, lead, v0[cand])
     # The new follower would get the changer as its leader ...
     has_f = follow >= 0
@@ -468,8 +524,7 @@ def _route_bias(cars: Cars, cand: np.ndarray, side: int, layout: Layout) -> np.n
     """Extra incentive (m/s^2) towards the lane a vehicle's route or courtesy asks for."""
     s, lane, exits = cars.s[cand], cars.lane[cand], cars.exits[cand]
     if side > 0:
-        changes_left = np.maximum(RAMP - lane, 1)
-        urgency = np.clip(1.0 - (layout.aux_end - s) / (changes_left * EXIT_PLAN_M), 0.0, 1.0)
+        urgency = _exit_urgency(cars, layout)[cand]
         return np.where(exits, EXIT_BIAS + URGENCY_BIAS * urgency, KEEP_RIGHT)
     progress = np.clip((s - layout.aux_start) / (layout.aux_end - layout.aux_start), 0.0, 1.0)
     courtesy = (layout.on_ramp & (lane == RAMP - 1)

@@ -1,0 +1,37 @@
+# Two commands do everything on a fresh machine:
+#   make demo   - install, then train -> eval -> export -> predict on the synthetic ramp default
+#   make test   - install, then the Python suite and the C++ build + tests
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: install demo test test-python test-cpp bench accuracy model
+
+$(STAMP): pyproject.toml runtime/pyproject.toml
+	python3 -m venv $(VENV)
+	$(VENV)/bin/pip install -q torch==2.13.0
+	$(VENV)/bin/pip install -q -e ./runtime -e ".[dev,plot]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: install
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" bash scripts/demo.sh
+
+test: test-python test-cpp
+
+test-python: install
+	$(VENV)/bin/pytest
+
+test-cpp: install
+	PYTHON="$(CURDIR)/$(PY)" bash cpp/build_and_test.sh
+
+# Re-make the shipped model from the synth preset (what models/ holds).
+model: install
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" bash scripts/ship_model.sh
+
+bench: install
+	$(PY) bench/latency.py
+
+accuracy: install
+	$(PY) bench/accuracy.py

@@ -1,0 +1,44 @@
+// Model facts carried in an ONNX file's custom metadata (mirrors gcf_rt/metadata.py): one key
+// "gcf.<name>" per fact, JSON scalar values. Parsing is separate from ONNX so it can be tested alone.
+#pragma once
+
+#include <map>
+#include <string>
+
+#include "gcf/contract.hpp"
+
+namespace gcf {
+
+inline constexpr int kSchemaVersion = 1;
+inline constexpr const char* kMetadataPrefix = "gcf.";
+
+struct ModelMetadata {
+    double dt = 0.0;
+    int t_obs = 0;
+    int t_pred = 0;
+    int k_modes = 0;
+    int top_k = 0;
+    int n_max = 0;
+    double radius = 0.0;
+    bool target_as_neighbor = false;
+    std::string variant;
+    std::string data;
+    std::string package_version;
+    std::string checkpoint_sha256;
+    bool with_attention = false;
+    std::string val_metrics_json;  // an object this runtime carries but does not interpret
+    std::string convention;
+    int convention_version = 0;
+    double stationary_eps = 0.0;
+    int schema_version = 0;
+
+    SceneSpec spec() const;
+
+    // Parse and check the entries; refuses missing keys, values that are not JSON of the right
+    // type, other schema or convention versions, a stationary_eps other than kStationaryEps,
+    // unknown variants and an invalid scene spec. `source` names the model in messages.
+    static ModelMetadata from_props(const std::map<std::string, std::string>& props,
+                                    const std::string& source = "model");
+};
+
+}  // namespace gcf

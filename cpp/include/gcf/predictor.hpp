@@ -1,0 +1,84 @@
+// gcf::Predictor: one loaded GCF model, shared by any number of threads.
+//
+// A Scene is world-frame history; neighbour selection, padding and the target frame happen inside
+// (contract.hpp), then the ONNX model runs and the modes come back in world coordinates.
+//
+// Memory: each concurrent caller borrows a workspace (model input/output buffers, bound ONNX
+// Runtime tensors, selection scratch) from a pool; workspaces are created on first use and kept.
+// With a steady batch size and Prediction objects the caller reuses, predict() performs no heap
+// allocation of its own (ONNX Runtime's arena serves the model's intermediate tensors).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "gcf/contract.hpp"
+#include "gcf/metadata.hpp"
+
+namespace gcf {
+
+struct Options {
+    int intra_threads = 1;        // threads inside one Run; 1 suits callers that parallelise
+    int inter_threads = 1;        // threads across independent graph nodes
+    bool allow_spinning = false;  // spinning ORT worker threads trade CPU for latency
+    int max_batch = 256;          // larger batches are run in chunks of this many scenes
+    int top_k = 0;                // modes kept per prediction, <= the model's top_k; 0 = all
+};
+
+// One scene, as views into the caller's memory (nothing is copied or kept).
+struct Scene {
+    const Point* target = nullptr;      // [steps] points, oldest first, world frame (metres)
+    std::size_t steps = 0;              // points per history; must equal the model's t_obs
+    const Point* neighbors = nullptr;   // [neighbor_count][steps] candidate histories
+    std::size_t neighbor_count = 0;
+    std::ptrdiff_t self_index = -1;     // row of `neighbors` that is the target itself, or -1
+};
+
+struct Prediction {
+    int modes = 0;
+    int steps = 0;
+    std::vector<Point> trajectories;         // [modes][steps], world frame, most probable first
+    std::vector<double> probabilities;       // [modes], renormalised to sum to 1
+    std::vector<std::int64_t> mode_indices;  // [modes], the model's mode ids
+    std::vector<std::int64_t> neighbors;     // chosen rows of Scene::neighbors, nearest first
+    std::int64_t neighbors_dropped = 0;      // inside the radius but beyond the model's slots
+
+    const Point* mode(int m) const { return trajectories.data() + static_cast<std::size_t>(m) * steps; }
+};
+
+// Seconds spent in one predict call, for benchmarks.
+struct CallTimings {
+    double prepare_s = 0.0;  // validation, selection, normalisation
+    double run_s = 0.0;      // ONNX Runtime Run
+    double finish_s = 0.0;   // de-normalisation into Prediction
+};
+
+class Predictor {
+public:
+    // Loads the model and reads its metadata once; throws gcf::Error for a missing or unreadable
+    // file, a model that is not a gcf export, or one whose inputs/outputs break the contract.
+    explicit Predictor(const std::string& model_path, Options options = {});
+    ~Predictor();
+    Predictor(const Predictor&) = delete;
+    Predictor& operator=(const Predictor&) = delete;
+
+    const ModelMetadata& metadata() const;
+    const SceneSpec& spec() const;
+    int modes() const;  // modes per Prediction: Options::top_k, or the model's top_k
+
+    // Thread-safe. Throws gcf::Error for bad scenes (NaN/inf, wrong history length, bad
+    // self_index) before running anything, and for ONNX Runtime failures.
+    Prediction predict(const Scene& scene) const;
+    void predict(const Scene& scene, Prediction& out) const;
+    void predict(const Scene* scenes, std::size_t count, Prediction* out,
+                 CallTimings* timings = nullptr) const;
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace gcf

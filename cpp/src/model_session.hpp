@@ -1,0 +1,34 @@
+// A loaded ONNX session plus what was read from it once at load: metadata, checked I/O layout.
+#pragma once
+
+#include <string>
+
+#include "gcf/metadata.hpp"
+#include "gcf/predictor.hpp"
+#include "ort_api.hpp"
+
+namespace gcf::detail {
+
+struct ModelSession {
+    ModelSession(const std::string& model_path, const Options& options);
+
+    std::string path;
+    Ort::Env env;
+    Ort::Session session{nullptr};
+    Ort::MemoryInfo cpu_memory{nullptr};
+    ModelMetadata metadata;
+    SceneSpec spec;
+    int output_modes = 0;  // modes the model returns
+    int kept_modes = 0;    // modes each Prediction keeps (Options::top_k or the model's top_k)
+    int batch_limit = 0;   // scenes per Run: Options::max_batch, or 1 for a fixed-batch export
+};
+
+// Contract names: the model's I/O as gcf_export writes them.
+inline constexpr const char* kTargetObs = "target_obs";
+inline constexpr const char* kNeighborObs = "neighbor_obs";
+inline constexpr const char* kNeighborMask = "neighbor_mask";
+inline constexpr const char* kTrajectories = "trajectories";
+inline constexpr const char* kProbabilities = "probabilities";
+inline constexpr const char* kModeIndices = "mode_indices";
+
+}  // namespace gcf::detail

@@ -1,0 +1,162 @@
+#include "gcf/predictor.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "gcf/error.hpp"
+#include "model_session.hpp"
+#include "python_format.hpp"
+#include "workspace.hpp"
+
+namespace gcf {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point start) {
+    return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+void check_history(const Point* points, std::size_t n, std::size_t scene, const std::string& what) {
+    for (std::size_t i = 0; i < n; ++i) {
+        if (!std::isfinite(points[i].x) || !std::isfinite(points[i].y)) {
+            throw Error("scene " + std::to_string(scene) + ": " + what + " point " + std::to_string(i) +
+                        " is not finite (" + detail::py_str(points[i].x) + ", " +
+                        detail::py_str(points[i].y) + ")");
+        }
+    }
+}
+
+void validate(const Scene& scene, std::size_t index, const SceneSpec& spec) {
+    const auto where = "scene " + std::to_string(index) + ": ";
+    if (scene.steps != static_cast<std::size_t>(spec.t_obs)) {
+        throw Error(where + "history has " + std::to_string(scene.steps) +
+                    " points; the model needs t_obs=" + std::to_string(spec.t_obs));
+    }
+    if (scene.target == nullptr) throw Error(where + "no target history");
+    if (scene.neighbor_count > 0 && scene.neighbors == nullptr) {
+        throw Error(where + "neighbor_count is " + std::to_string(scene.neighbor_count) +
+                    " but neighbors is null");
+    }
+    if (scene.self_index < -1 ||
+        scene.self_index >= static_cast<std::ptrdiff_t>(scene.neighbor_count)) {
+        throw Error(where + "self_index " + std::to_string(scene.self_index) + " is not -1 or a row of " +
+                    std::to_string(scene.neighbor_count) + " neighbours");
+    }
+    check_history(scene.target, scene.steps, index, "target");
+    for (std::size_t c = 0; c < scene.neighbor_count; ++c) {
+        check_history(scene.neighbors + c * scene.steps, scene.steps, index,
+                      "neighbour " + std::to_string(c));
+    }
+}
+
+}  // namespace
+
+struct Predictor::Impl {
+    Impl(const std::string& path, const Options& options) : model(path, options), pool(model) {}
+
+    // One Run over scenes [first, first + count) of a validated range; count <= batch_limit.
+    void run_chunk(const Scene* scenes, std::size_t first, std::size_t count, Prediction* out,
+                   CallTimings& timings);
+
+    detail::ModelSession model;
+    detail::WorkspacePool pool;
+};
+
+void Predictor::Impl::run_chunk(const Scene* all_scenes, std::size_t first, std::size_t count,
+                                Prediction* all_out, CallTimings& timings) {
+    const SceneSpec& spec = model.spec;
+    const Scene* scenes = all_scenes + first;
+    Prediction* out = all_out + first;
+    auto lease = pool.acquire();
+    detail::Workspace& ws = *lease;
+    ws.reserve(count);
+
+    auto start = Clock::now();
+    for (std::size_t b = 0; b < count; ++b) {
+        const Scene& s = scenes[b];
+        ws.frames[b] = TargetFrame::fit(s.target, spec.t_obs);
+        ws.dropped[b] = select_neighbors(s.target, s.neighbors, s.neighbor_count, s.self_index,
+                                         spec, ws.selection, ws.chosen[b]);
+        assemble(s.target, s.neighbors, ws.chosen[b], ws.frames[b], spec, ws.target(b),
+                 ws.neighbors(b), ws.mask(b));
+    }
+    Ort::IoBinding& binding = ws.binding(count);
+    timings.prepare_s += seconds_since(start);
+
+    start = Clock::now();
+    model.session.Run(ws.run_options, binding);
+    timings.run_s += seconds_since(start);
+
+    start = Clock::now();
+    const int k = model.kept_modes, t_pred = spec.t_pred;
+    const std::size_t traj_values = std::size_t(k) * t_pred * 2;
+    for (std::size_t b = 0; b < count; ++b) {
+        const float* traj = ws.trajectories(b);
+        const float* prob = ws.probabilities(b);
+        const auto finite = [](float v) { return std::isfinite(v); };
+        if (!std::all_of(traj, traj + traj_values, finite) || !std::all_of(prob, prob + k, finite)) {
+            throw Error("model outputs contain NaN or infinity for scene " + std::to_string(first + b));
+        }
+        Prediction& p = out[b];
+        p.modes = k;
+        p.steps = t_pred;
+        // The first k modes (the model ranks them), renormalised in double like the Python side.
+        p.probabilities.assign(prob, prob + k);
+        const double total = numpy_sum(p.probabilities.data(), p.probabilities.size());
+        for (double& v : p.probabilities) v /= total;
+        p.trajectories.resize(std::size_t(k) * t_pred);
+        for (std::size_t i = 0; i < p.trajectories.size(); ++i) {
+            const Point q{static_cast<double>(traj[2 * i]), static_cast<double>(traj[2 * i + 1])};
+            p.trajectories[i] = ws.frames[b].inverse(q);
+        }
+        p.mode_indices.assign(ws.mode_indices(b), ws.mode_indices(b) + k);
+        p.neighbors.assign(ws.chosen[b].begin(), ws.chosen[b].end());
+        p.neighbors_dropped = ws.dropped[b];
+    }
+    timings.finish_s += seconds_since(start);
+}
+
+Predictor::Predictor(const std::string& model_path, Options options) {
+    try {
+        impl_ = std::make_unique<Impl>(model_path, options);
+    } catch (const Ort::Exception& err) {
+        throw Error("onnxruntime: " + detail::first_line(err.what()), model_path);
+    }
+}
+
+Predictor::~Predictor() = default;
+
+const ModelMetadata& Predictor::metadata() const { return impl_->model.metadata; }
+const SceneSpec& Predictor::spec() const { return impl_->model.spec; }
+int Predictor::modes() const { return impl_->model.kept_modes; }
+
+Prediction Predictor::predict(const Scene& scene) const {
+    Prediction out;
+    predict(&scene, 1, &out);
+    return out;
+}
+
+void Predictor::predict(const Scene& scene, Prediction& out) const { predict(&scene, 1, &out); }
+
+void Predictor::predict(const Scene* scenes, std::size_t count, Prediction* out,
+                        CallTimings* timings) const {
+    if (count == 0) return;
+    if (scenes == nullptr || out == nullptr) throw Error("predict: null scenes or outputs");
+    CallTimings local;
+    const auto start = Clock::now();
+    for (std::size_t i = 0; i < count; ++i) validate(scenes[i], i, impl_->model.spec);
+    local.prepare_s += seconds_since(start);
+    const std::size_t chunk = static_cast<std::size_t>(impl_->model.batch_limit);
+    try {
+        for (std::size_t first = 0; first < count; first += chunk) {
+            impl_->run_chunk(scenes, first, std::min(chunk, count - first), out, local);
+        }
+    } catch (const Ort::Exception& err) {
+        throw Error("onnxruntime: " + detail::first_line(err.what()), impl_->model.path);
+    }
+    if (timings) *timings = local;
+}
+
+}  // namespace gcf

@@ -1,0 +1,209 @@
+"""Predictor: loading and refusing models, shapes, top-k, input forms, invariances."""
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcf_rt import GcfError, Predictor, build_scenes, resample, table_from_arrays
+from gcf_rt.metadata import read_metadata
+from gcf_rt.predictor import SHIPPED_MODEL
+
+from conftest import copy_with_metadata, model_props, moving
+
+
+def _busiest_scenes(predictor, table):
+    spec = predictor.metadata.spec
+    scenes = build_scenes(resample(table, spec.dt), spec)
+    steps, counts = np.unique(scenes.step, return_counts=True)
+    return scenes.take(scenes.step == steps[np.argmax(counts)])
+
+
+def _moved(table, shift=(0.0, 0.0), angle=0.0):
+    c, s = np.cos(angle), np.sin(angle)
+    xy = table.xy @ np.array([[c, s], [-s, c]]) + np.asarray(shift)
+    return table_from_arrays(table.time, table.agent_names[table.agent], xy)
+
+
+def test_default_model_is_the_shipped_one():
+    predictor = Predictor()
+    assert Path(predictor.model_path).name == SHIPPED_MODEL
+    assert predictor.metadata == read_metadata(predictor.model_path)
+
+
+def test_prediction_shapes_probabilities_and_ranking(predictor, sample_table):
+    meta = predictor.metadata
+    result = predictor.predict_tracks(sample_table)
+    pred = result.prediction
+    assert len(pred) > 0
+    assert pred.trajectories.shape == (len(pred), meta.top_k, meta.t_pred, 2)
+    assert pred.trajectories.dtype == np.float64
+    assert pred.probabilities.shape == pred.mode_indices.shape == (len(pred), meta.top_k)
+    np.testing.assert_allclose(pred.probabilities.sum(axis=1), 1.0, atol=1e-12)
+    assert np.all(np.diff(pred.probabilities, axis=1) <= 1e-6), "modes not ranked"
+    assert np.all((pred.mode_indices >= 0) & (pred.mode_indices < meta.k_modes))
+    assert all(len(set(row)) == meta.top_k for row in pred.mode_indices.tolist())
+    keys = set(zip(pred.agent.tolist(), pred.step.tolist()))
+    assert len(keys) == len(pred), "one scene per agent and step"
+    np.testing.assert_allclose(pred.t0, pred.step * meta.dt)
+
+
+def test_top_k_keeps_leading_modes_renormalised(predictor, sample_table):
+    full = predictor.predict_tracks(sample_table).prediction
+    two = predictor.predict_tracks(sample_table, top_k=2).prediction
+    np.testing.assert_array_equal(two.trajectories, full.trajectories[:, :2])
+    np.testing.assert_array_equal(two.mode_indices, full.mode_indices[:, :2])
+    expected = full.probabilities[:, :2] / full.probabilities[:, :2].sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(two.probabilities, expected, rtol=1e-6)
+    np.testing.assert_allclose(two.probabilities.sum(axis=1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("top_k", [0, "model+1"])
+def test_top_k_outside_model_range_is_refused(predictor, sample_table, top_k):
+    k = predictor.metadata.top_k + 1 if top_k == "model+1" else top_k
+    with pytest.raises(GcfError, match="top_k"):
+        predictor.predict_tracks(sample_table, top_k=k)
+
+
+def test_plain_arrays_select_neighbours_like_the_track_path(predictor, sample_table):
+    scenes = _busiest_scenes(predictor, sample_table)
+    # Every agent at this step is a target and a candidate; each target's candidates are the others.
+    others = np.stack([np.delete(scenes.target_obs, b, axis=0) for b in range(len(scenes))])
+    from_arrays = predictor.scenes_from_arrays(scenes.target_obs, others)
+    np.testing.assert_array_equal(from_arrays.neighbor_mask, scenes.neighbor_mask)
+    np.testing.assert_array_equal(from_arrays.neighbor_obs, scenes.neighbor_obs)
+    plain = predictor.predict(scenes.target_obs, others)
+    tracked = predictor.predict(scenes)
+    assert plain.agent is None and plain.step is None
+    np.testing.assert_array_equal(plain.trajectories, tracked.trajectories)
+    np.testing.assert_array_equal(plain.probabilities, tracked.probabilities)
+
+
+def test_masked_out_neighbours_are_ignored(predictor, sample_table):
+    scenes = _busiest_scenes(predictor, sample_table)
+    others = np.stack([np.delete(scenes.target_obs, b, axis=0) for b in range(len(scenes))])
+    junk = np.full_like(others[:, :1], np.nan)  # NaN is allowed where the mask is false
+    padded = np.concatenate([others, junk], axis=1)
+    mask = np.ones(padded.shape[:2], dtype=bool)
+    mask[:, -1] = False
+    np.testing.assert_array_equal(predictor.predict(scenes.target_obs, padded, mask).trajectories,
+                                  predictor.predict(scenes.target_obs, others).trajectories)
+
+
+def test_targets_alone_and_bad_arrays(predictor):
+    meta = predictor.metadata
+    track = np.stack([np.arange(meta.t_obs) * 10.0 * meta.dt, np.zeros(meta.t_obs)], axis=1)
+    alone = predictor.predict(track[None])
+    assert alone.trajectories.shape == (1, meta.top_k, meta.t_pred, 2)
+    assert np.isfinite(alone.trajectories).all()
+    with pytest.raises(GcfError, match="target histories must be"):
+        predictor.predict(track[None, 1:])
+    with pytest.raises(GcfError, match="not finite"):
+        predictor.predict(np.where(track == 0.0, np.nan, track)[None])
+    empty = predictor.predict(np.zeros((0, meta.t_obs, 2)))
+    assert empty.trajectories.shape == (0, meta.top_k, meta.t_pred, 2)
+
+
+def test_chunked_batches_give_the_same_predictions(model_path, predictor, sample_table):
+    small = Predictor(model_path, threads=1, max_batch=5)
+    a = predictor.predict_tracks(sample_table).prediction
+    b = small.predict_tracks(sample_table).prediction
+    np.testing.assert_array_equal(a.agent, b.agent)
+    np.testing.assert_array_equal(a.step, b.step)
+    np.testing.assert_allclose(a.trajectories, b.trajectories, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(a.probabilities, b.probabilities, atol=1e-5)
+
+
+def test_concurrent_predict_calls_agree(predictor, sample_table):
+    scenes = build_scenes(resample(sample_table, predictor.metadata.dt), predictor.metadata.spec)
+    expected = predictor.predict(scenes).trajectories
+    results: list[np.ndarray] = []
+    threads = [threading.Thread(target=lambda: results.append(predictor.predict(scenes).trajectories))
+               for _ in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert len(results) == 4
+    for result in results:
+        np.testing.assert_allclose(result, expected, rtol=1e-6, atol=1e-6)
+
+
+def test_utm_offset_shifts_predictions(predictor, sample_table):
+    shift = np.array([5e5, 4.5e6])
+    base = predictor.predict_tracks(sample_table).prediction
+    utm = predictor.predict_tracks(_moved(sample_table, shift)).prediction
+    np.testing.assert_array_equal(base.agent, utm.agent)
+    np.testing.assert_allclose(utm.trajectories - shift, base.trajectories, rtol=0, atol=1e-3)
+    np.testing.assert_allclose(utm.probabilities, base.probabilities, atol=1e-5)
+
+
+def test_rotating_the_world_rotates_predictions(predictor, sample_table):
+    angle = np.deg2rad(37.0)
+    spec = predictor.metadata.spec
+    base = build_scenes(resample(sample_table, spec.dt), spec)
+    rows = moving(base.target_obs)  # a standing target has no heading to rotate with
+    assert rows.sum() > 0
+    turned = predictor.predict_tracks(_moved(sample_table, angle=angle)).prediction
+    c, s = np.cos(angle), np.sin(angle)
+    expected = predictor.predict(base).trajectories @ np.array([[c, s], [-s, c]])
+    np.testing.assert_allclose(turned.trajectories[rows], expected[rows], rtol=0, atol=1e-3)
+
+
+def test_short_histories_are_skipped_and_named(predictor, sample_table):
+    dt, t_obs = predictor.metadata.dt, predictor.metadata.t_obs
+    t0 = float(np.median(sample_table.time))
+    short_t = t0 - dt * np.arange(t_obs - 1)[::-1] + 1e-3  # t_obs - 1 steps up to just past t0
+    names = np.concatenate([sample_table.agent_names[sample_table.agent], ["short"] * len(short_t)])
+    table = table_from_arrays(np.concatenate([sample_table.time, short_t]), names,
+                              np.concatenate([sample_table.xy, np.zeros((len(short_t), 2))]))
+    every = predictor.predict_tracks(table)
+    assert "short" in every.skipped_agents
+    assert "short" not in every.prediction.agent_ids
+    step_time = np.floor(t0 / dt) * dt
+    at = predictor.predict_tracks(table, at=step_time)
+    assert "short" in at.skipped_agents
+    assert np.all(at.prediction.step == at.prediction.step[0])
+
+
+def test_off_grid_time_is_refused(predictor, sample_table):
+    with pytest.raises(GcfError, match="not on the model grid") as err:
+        predictor.predict_tracks(sample_table, at=predictor.metadata.dt * 10.5)
+    assert err.value.field == "at"
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda props: {}, "is missing"),
+    (lambda props: {k: v for k, v in props.items() if k != "gcf.dt"}, "'gcf.dt' is missing"),
+    (lambda props: {**props, "gcf.convention_version": "99"}, "convention"),
+    (lambda props: {**props, "gcf.schema_version": "99"}, "schema"),
+], ids=["no-metadata", "missing-key", "other-convention", "other-schema"])
+def test_models_without_gcf_metadata_are_refused(model_path, tmp_path, edit, message):
+    bad = copy_with_metadata(model_path, tmp_path / "bad.onnx", edit(model_props(model_path)))
+    with pytest.raises(GcfError, match=message) as err:
+        Predictor(bad)
+    assert err.value.path == str(bad)
+
+
+def test_unchanged_metadata_copy_still_loads(model_path, tmp_path):
+    same = copy_with_metadata(model_path, tmp_path / "same.onnx", model_props(model_path))
+    assert Predictor(same).metadata == read_metadata(str(model_path))
+
+
+def test_unreadable_or_missing_model_is_refused(tmp_path):
+    garbage = tmp_path / "garbage.onnx"
+    garbage.write_bytes(b"not a model")
+    with pytest.raises(GcfError, match="cannot load"):
+        Predictor(garbage)
+    with pytest.raises(GcfError, match="no such model file"):
+        Predictor(tmp_path / "absent.onnx")
+
+
+def test_unavailable_provider_falls_back_with_a_log(model_path, caplog):
+    with caplog.at_level("WARNING", logger="gcf_rt.predictor"):
+        fallback = Predictor(model_path, providers=["NoSuchExecutionProvider",
+                                                    "CPUExecutionProvider"])
+    assert fallback.providers == ["CPUExecutionProvider"]
+    assert "NoSuchExecutionProvider" in caplog.text

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# The main job end to end on the embedded synthetic highway-ramp default:
+# train (with validation selection) -> test metrics beside constant velocity -> ONNX export
+# (verified against torch, plus an int8 twin) -> world-frame predictions with the lean runtime.
+set -euo pipefail
+out=${1:-runs/demo}
+mkdir -p "$out"
+set -x
+gcf train --config configs/synth.toml --out "$out"
+gcf eval --ckpt "$out/best.pt" --json "$out/test_metrics.json"
+gcf export --ckpt "$out/best.pt" --out "$out/model.onnx" --quantize int8
+gcf data synth --scenario mixed --seed 999 --duration 60 --out "$out/tracks.csv"
+gcf-rt predict "$out/tracks.csv" --model "$out/model.onnx" --out "$out/predictions.csv" \
+    --plot "$out/predictions.png"

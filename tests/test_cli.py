@@ -1,0 +1,77 @@
+"""The `gcf` command line end to end on the smoke preset, and its bad-input errors."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from gcf_train.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+
+
+def test_train_resume_and_eval_json(tmp_path, smoke_run):
+    out = tmp_path / "run"
+    args = ["train", "--config", str(ROOT / "configs" / "smoke.toml"), "--out", str(out),
+            "--no-progress"]
+    first = runner.invoke(app, args)
+    assert first.exit_code == 0, first.output
+    assert {"best.pt", "last.pt", "metrics.jsonl", "config.json"} <= {p.name for p in
+                                                                       out.iterdir()}
+    resumed = runner.invoke(app, args + ["--resume", "--set", "train.lr=0.01"])
+    assert resumed.exit_code == 2 and "different config" in resumed.output
+    log = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in log] == [1] and log[0]["samples_per_s"] > 0
+    # Deterministic on CPU: the same preset gives the same validation numbers as the fixture.
+    fixture = json.loads((smoke_run / "metrics.jsonl").read_text().splitlines()[0])
+    assert log[0]["val_minFDE"] == pytest.approx(fixture["val_minFDE"], rel=1e-6)
+
+    result_path = tmp_path / "eval.json"
+    ev = runner.invoke(app, ["eval", "--ckpt", str(out / "best.pt"), "--json", str(result_path)])
+    assert ev.exit_code == 0, ev.output
+    result = json.loads(result_path.read_text())
+    assert set(result["gcf"]) == {"minADE", "minFDE", "MR-2", "MR-3", "CVaR-20", "brier-minFDE"}
+    assert result["split"] == "test" and result["samples"] > 0 and "cv" in result
+    assert "gcf" in ev.output and "cv" in ev.output
+
+
+def test_resume_to_more_epochs_matches_an_uninterrupted_run(tmp_path):
+    def run(out: Path, epochs: int, *extra: str):
+        result = runner.invoke(app, ["train", "--config", str(ROOT / "configs" / "smoke.toml"),
+                                     "--out", str(out), "--no-progress", "--set",
+                                     f"train.epochs={epochs}", "--set", "data.duration_s=40.0",
+                                     *extra])
+        assert result.exit_code == 0, result.output
+        return [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+
+    straight = run(tmp_path / "straight", 2)
+    run(tmp_path / "split", 1)
+    resumed = run(tmp_path / "split", 2, "--resume")
+    assert [r["epoch"] for r in resumed] == [1, 2]
+    assert resumed[1]["val_minFDE"] == pytest.approx(straight[1]["val_minFDE"], rel=1e-6)
+
+
+def test_data_synth_writes_a_track_csv(tmp_path):
+    out = tmp_path / "ramp.csv"
+    result = runner.invoke(app, ["data", "synth", "--scenario", "diverge", "--seed", "3",
+                                 "--duration", "30", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.read_text().splitlines()[0] == "t,agent_id,x,y"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["train", "--config", "nope.toml", "--out", "x"], "no such config file"),
+    (["train", "--config", str(ROOT / "configs" / "smoke.toml"), "--out", "x", "--set",
+      "train.epoch=1"], "did you mean 'epochs'"),
+    (["train", "--config", str(ROOT / "configs" / "smoke.toml"), "--out", "x", "--variant",
+      "gfc"], "did you mean 'gcf'"),
+    (["eval", "--ckpt", "missing.pt"], "no such checkpoint"),
+    (["data", "synth", "--scenario", "roundabout", "--out", "x.csv"], "is not one of"),
+])
+def test_bad_input_is_one_line_and_exit_2(args, message):
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    assert message in result.output and "Traceback" not in result.output

@@ -1,0 +1,129 @@
+"""`gcf export`: the graph contract, metadata, torch/ORT parity and the bad-input errors."""
+from __future__ import annotations
+
+import json
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from gcf_export.export import export
+from gcf_export.graph import INPUTS, OUTPUTS
+from gcf_rt.errors import GcfError
+from gcf_rt.metadata import KEY_PREFIX, ModelMetadata, read_metadata
+from gcf_train.checkpoint import load_checkpoint
+from gcf_train.cli import app
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def exported(smoke_run, tmp_path_factory):
+    out = tmp_path_factory.mktemp("export") / "model.onnx"
+    result = export(load_checkpoint(smoke_run / "best.pt"), out, top_k=5, quantize="int8")
+    return out, result
+
+
+def test_graph_contract_names_dtypes_and_dynamic_batch(exported):
+    path, result = exported
+    proto = onnx.load(str(path))
+    onnx.checker.check_model(proto, full_check=True)
+    assert not any(t.data_location == onnx.TensorProto.EXTERNAL for t in proto.graph.initializer)
+    session = ort.InferenceSession(str(path))
+    assert [i.name for i in session.get_inputs()] == list(INPUTS)
+    assert [o.name for o in session.get_outputs()] == list(OUTPUTS)
+    assert [i.type for i in session.get_inputs()] == ["tensor(float)", "tensor(float)",
+                                                      "tensor(bool)"]
+    meta = result.metadata
+    for batch in (1, 7, 64):
+        rng = np.random.default_rng(batch)
+        mask = rng.random((batch, meta.n_max)) < 0.5
+        traj, prob, idx = session.run(None, {
+            "target_obs": rng.normal(size=(batch, meta.t_obs, 2)).astype(np.float32),
+            "neighbor_obs": rng.normal(size=(batch, meta.n_max, meta.t_obs, 2)).astype(np.float32),
+            "neighbor_mask": mask})
+        assert traj.shape == (batch, meta.top_k, meta.t_pred, 2) and traj.dtype == np.float32
+        assert prob.shape == (batch, meta.top_k) and idx.dtype == np.int64
+        np.testing.assert_allclose(prob.sum(1), 1.0, atol=1e-5)
+        assert np.all(np.diff(prob, axis=1) <= 1e-7)
+
+
+def test_metadata_is_complete_and_json(exported, smoke_run):
+    path, result = exported
+    props = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
+    assert {KEY_PREFIX + f.name for f in fields(ModelMetadata)} <= set(props)
+    for value in props.values():
+        json.loads(value)
+    meta = read_metadata(str(path))
+    ckpt = load_checkpoint(smoke_run / "best.pt")
+    assert meta.spec == ckpt.spec and meta.top_k == 5 and meta.k_modes == 10
+    assert meta.variant == "gcf" and meta.checkpoint_sha256 == ckpt.sha256
+    assert set(meta.val_metrics) == {"minADE", "minFDE"}
+
+
+def test_built_in_verification_covers_the_edge_cases(exported):
+    _, result = exported
+    names = {c.name for c in result.report.cases}
+    assert {"validation scenes", "validation scene, batch 1", "all N_max neighbours",
+            "no other neighbour", "zero valid slots", "stationary target"} == names
+    assert result.report.ok, result.report.lines()
+
+
+def test_int8_twin_keeps_metadata_and_reports_accuracy(exported):
+    path, result = exported
+    assert result.int8_path.is_file() and result.int8_path.stat().st_size < path.stat().st_size
+    assert read_metadata(str(result.int8_path)).precision == "int8"
+    acc = result.int8_accuracy
+    assert acc["scenes"] > 0 and np.isfinite(acc["int8_minFDE"])
+
+
+def test_with_attention_adds_named_maps(smoke_run, tmp_path):
+    out = tmp_path / "attn.onnx"
+    result = export(load_checkpoint(smoke_run / "best.pt"), out, top_k=5, with_attention=True)
+    names = [o.name for o in ort.InferenceSession(str(out)).get_outputs()]
+    assert names[:3] == list(OUTPUTS) and result.metadata.with_attention
+    assert {"attn_encoder0_alpha", "attn_encoder1_context_weight", "attn_decoder0_beta",
+            "attn_decoder0_gate", "attn_decoder0_cross_standard",
+            "attn_decoder0_cross_enhanced"} <= set(names)
+
+
+def run_export(*args: str):
+    return runner.invoke(app, ["export", *args])
+
+
+def test_bad_inputs_exit_2_with_one_line(smoke_run, tmp_path):
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    raw = torch.load(smoke_run / "best.pt", weights_only=True)
+    raw["package_version"] = "0.0.1"
+    old = tmp_path / "old.pt"
+    torch.save(raw, old)
+    ckpt = str(smoke_run / "best.pt")
+    cases = [
+        (["--ckpt", str(tmp_path / "missing.pt")], "no such checkpoint"),
+        (["--ckpt", str(corrupt)], "not a readable checkpoint"),
+        (["--ckpt", str(old)], "from gcf 0.0.1"),
+        (["--ckpt", ckpt, "--top-k", "11"], "--top-k 11 must be between 1 and the model's K=10"),
+        (["--ckpt", ckpt, "--out", str(tmp_path / "no" / "dir" / "m.onnx")],
+         "output folder does not exist"),
+    ]
+    for args, message in cases:
+        result = run_export(*args)
+        assert result.exit_code == 2, (args, result.output)
+        assert message in result.output and "Traceback" not in result.output
+    assert not list(tmp_path.glob("**/*.onnx")) and not list(tmp_path.glob("**/.*.tmp"))
+
+
+def test_read_metadata_refuses_a_foreign_model(tmp_path):
+    graph = onnx.helper.make_graph([onnx.helper.make_node("Identity", ["x"], ["y"])], "g",
+                                   [onnx.helper.make_tensor_value_info("x", 1, [1])],
+                                   [onnx.helper.make_tensor_value_info("y", 1, [1])])
+    path = tmp_path / "foreign.onnx"
+    onnx.save(onnx.helper.make_model(graph), str(path))
+    with pytest.raises(GcfError, match="not a gcf export"):
+        read_metadata(str(path))

@@ -1,0 +1,110 @@
+"""Model blocks: shapes, masking edge cases, and that each ablation switch changes the maths."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from gcf_rt.spec import SceneSpec
+from gcf_train.config import VARIANTS, ModelConfig
+from gcf_train.layers.attention import masked_softmax
+from gcf_train.model import GContextFormer
+from gcf_train.modules.hid import HierarchicalInteractionLayer
+from gcf_train.modules.mae import MotionAwareEncoderLayer
+
+SPEC = SceneSpec(n_max=6)
+B, K, D, H = 3, 12, 32, 4
+
+
+def make_model(variant: str, seed: int = 0, **overrides) -> GContextFormer:
+    torch.manual_seed(seed)
+    encoder, decoder = VARIANTS[variant]
+    config = ModelConfig(encoder=encoder, decoder=decoder, d_model=D, heads=H, k_modes=K,
+                         top_k=5, dropout=0.0, **overrides)
+    return GContextFormer(config, SPEC, torch.randn(K, SPEC.t_pred, 2)).eval()
+
+
+def inputs(mask_valid: int = 3):
+    torch.manual_seed(1)
+    mask = torch.zeros(B, SPEC.n_max, dtype=torch.bool)
+    mask[:, :mask_valid] = True
+    return torch.randn(B, SPEC.t_obs, 2), torch.randn(B, SPEC.n_max, SPEC.t_obs, 2), mask
+
+
+def test_mae_layer_shapes_and_normalised_weights():
+    layer = MotionAwareEncoderLayer(D, H, 2, 0.0)
+    out, maps = layer(torch.randn(B, K, D))
+    assert out.shape == (B, K, D)
+    for name in ("alpha", "context_weight"):  # one weight per mode per head (eqs. 7, 9-10)
+        assert maps[name].shape == (B, H, K)
+        torch.testing.assert_close(maps[name].sum(-1), torch.ones(B, H))
+
+
+def test_hid_layer_shapes_gate_and_bounded_lambda():
+    layer = HierarchicalInteractionLayer(D, H, 2, 0.0, 0.2, 0.7, "scalar")
+    _, _, mask = inputs()
+    out, maps = layer(torch.randn(B, 5, D), torch.randn(B, SPEC.n_max, D), mask)
+    assert out.shape == (B, 5, D)
+    assert maps["beta"].shape == (B, H, SPEC.n_max)
+    assert maps["gate"].shape == (B, 5, 1) and bool(((maps["gate"] > 0) & (maps["gate"] < 1)).all())
+    assert maps["cross_standard"].shape == maps["cross_enhanced"].shape == (B, H, 5, SPEC.n_max)
+    assert 0.2 <= layer.fusion_weight.item() <= 0.7
+
+
+def test_masked_neighbours_get_exactly_zero_weight():
+    layer = HierarchicalInteractionLayer(D, H, 2, 0.0, 0.0, 1.0, "scalar")
+    _, _, mask = inputs(mask_valid=2)
+    _, maps = layer(torch.randn(B, 5, D), torch.randn(B, SPEC.n_max, D), mask)
+    for name in ("beta", "cross_standard", "cross_enhanced"):
+        assert torch.all(maps[name][..., 2:] == 0)
+        torch.testing.assert_close(maps[name].sum(-1), torch.ones_like(maps[name].sum(-1)))
+
+
+def test_all_masked_row_is_finite_zero():
+    weights = masked_softmax(torch.randn(2, 4), torch.zeros(2, 4, dtype=torch.bool))
+    assert torch.all(weights == 0)
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_predict_shapes_and_zero_neighbour_scene_is_finite(variant):
+    model = make_model(variant)
+    obs, nbr, _ = inputs()
+    no_neighbours = torch.zeros(B, SPEC.n_max, dtype=torch.bool)
+    traj, prob, idx, maps = model.predict(obs, nbr, no_neighbours, 5)
+    assert traj.shape == (B, 5, SPEC.t_pred, 2) and prob.shape == idx.shape == (B, 5)
+    assert torch.isfinite(traj).all() and torch.isfinite(prob).all()
+    torch.testing.assert_close(prob.sum(-1), torch.ones(B))
+    assert torch.all(prob[:, :-1] >= prob[:, 1:])  # sorted by probability
+    assert all(torch.isfinite(m).all() for m in maps.values())
+
+
+def test_padded_neighbour_values_do_not_matter():
+    model = make_model("gcf")
+    obs, nbr, mask = inputs()
+    noisy = nbr.clone()
+    noisy[~mask] = 1e3
+    a = model.predict(obs, nbr, mask, 5)[0]
+    b = model.predict(obs, noisy, mask, 5)[0]
+    torch.testing.assert_close(a, b)
+
+
+def test_training_forward_decodes_the_given_mode():
+    model = make_model("gcf")
+    obs, nbr, mask = inputs()
+    traj, scores = model(obs, nbr, mask, torch.tensor([0, 3, 7]))
+    assert traj.shape == (B, SPEC.t_pred, 2) and scores.shape == (B, K)
+
+
+def test_each_switch_changes_the_computation():
+    """Same seed, same inputs: flipping the encoder or decoder switch changes the outputs and the
+    parameter set (so the ablations are not silently the same model)."""
+    obs, nbr, mask = inputs()
+    outs, names = {}, {}
+    for variant in VARIANTS:
+        model = make_model(variant)
+        outs[variant] = model.predict(obs, nbr, mask, 5)[0]
+        names[variant] = {n for n, _ in model.named_parameters()}
+    for a, b in (("base", "g-mae"), ("base", "g-hid"), ("g-mae", "gcf"), ("g-hid", "gcf")):
+        assert names[a] != names[b]
+        assert not torch.allclose(outs[a], outs[b])
+    assert any("global_query" in n for n in names["g-mae"])
+    assert any("lambda_raw" in n for n in names["g-hid"])
