@@ -92,7 +92,11 @@ def main() -> None:
             target = PER_RUN / f"{data}-{variant}-s{seed}.json"
             if target.exists() or (args.only and data not in args.only):
                 continue
-            result = run_one(data, variant, seed, overrides)
+            try:
+                result = run_one(data, variant, seed, overrides)
+            except subprocess.CalledProcessError as err:  # keep going; a rerun resumes it
+                print(f"run {target.stem} failed ({err}); continuing", flush=True)
+                continue
             target.write_text(json.dumps(result, indent=1) + "\n")
             summarize()
     summarize()

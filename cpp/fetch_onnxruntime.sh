@@ -60,6 +60,7 @@ link_library() {
     lib=$(ls "$capi"/libonnxruntime.so.1.* 2>/dev/null | head -n1 || true)
     [[ -n "$lib" ]] || { echo "error: no libonnxruntime.so.1.* in $capi (pip install onnxruntime for $PYTHON)" >&2; exit 1; }
     mkdir -p "$DEST/lib"
+    find "$DEST/lib" -maxdepth 1 -name 'libonnxruntime.so*' -type l -delete  # a previous wheel's
     # Link, not copy: the wheel is the single source of the library; the soname link is what the
     # dynamic loader asks for, the plain .so link is what the linker asks for.
     ln -sfn "$lib" "$DEST/lib/$(basename "$lib")"

@@ -4,7 +4,9 @@
 set -euo pipefail
 run=${1:-runs/ship}
 set -x
-gcf train --config configs/synth.toml --out "$run" --resume
+# More windows and one more epoch than the demo preset: the shipped model can afford them.
+gcf train --config configs/synth.toml --out "$run" --resume --set data.train_stride=5 \
+    --set data.eval_stride=5 --set train.epochs=5
 cp "$run/best.pt" models/gcf_synth.pt
 gcf export --ckpt models/gcf_synth.pt --out runtime/src/gcf_rt/models/gcf_synth.onnx --quantize int8
 gcf export --ckpt models/gcf_synth.pt --out runtime/src/gcf_rt/models/gcf_synth_attn.onnx \

@@ -95,7 +95,9 @@ StepRange grid_steps(double t_first, double t_last, double dt) {
             static_cast<std::int64_t>(std::floor(t_last / dt + kGridEps))};
 }
 
-bool is_gap(double interval, double dt) { return interval > dt * (1.0 + kGapTolerance); }
+bool is_gap(double interval, double dt) {
+    return interval > dt * (1.0 + kGapTolerance);
+}
 
 Point interpolate_at(const double* t, const Point* p, std::size_t n, double grid_t) {
     if (n == 1) return p[0];
@@ -250,7 +252,9 @@ GridTracks resample(const TrackTable& table, double dt, std::optional<double> dt
 
 // ---- scene.py ----------------------------------------------------------------------------------
 
-double numpy_sum(const double* values, std::size_t n) { return pairwise_sum(values, n); }
+double numpy_sum(const double* values, std::size_t n) {
+    return pairwise_sum(values, n);
+}
 
 double mean_distance(const Point* a, const Point* b, int t_obs, std::vector<double>& per_step) {
     per_step.resize(static_cast<std::size_t>(t_obs));
@@ -282,7 +286,8 @@ std::int64_t select_neighbors(const Point* target, const Point* candidates, std:
     });
     const std::size_t slots = static_cast<std::size_t>(spec.neighbor_slots());
     const std::size_t taken = std::min(slots, scratch.inside.size());
-    for (std::size_t i = 0; i < taken; ++i) chosen.push_back(static_cast<std::int64_t>(scratch.inside[i]));
+    for (std::size_t i = 0; i < taken; ++i)
+        chosen.push_back(static_cast<std::int64_t>(scratch.inside[i]));
     return static_cast<std::int64_t>(scratch.inside.size() - taken);
 }
 
@@ -350,7 +355,8 @@ void assemble(const Point* target, const Point* candidates, const std::vector<st
         }
     };
     write_history(target, target_out);
-    std::fill(neighbors_out, neighbors_out + static_cast<std::size_t>(spec.n_max) * t_obs * 2, 0.0f);
+    std::fill(neighbors_out, neighbors_out + static_cast<std::size_t>(spec.n_max) * t_obs * 2,
+              0.0f);
     std::fill(mask_out, mask_out + spec.n_max, std::uint8_t{0});
     std::size_t slot = 0;
     if (spec.target_as_neighbor) {
@@ -358,7 +364,8 @@ void assemble(const Point* target, const Point* candidates, const std::vector<st
         mask_out[slot++] = 1;
     }
     for (const std::int64_t c : chosen) {
-        write_history(candidates + static_cast<std::size_t>(c) * t_obs, neighbors_out + slot * t_obs * 2);
+        write_history(candidates + static_cast<std::size_t>(c) * t_obs,
+                      neighbors_out + slot * t_obs * 2);
         mask_out[slot++] = 1;
     }
 }

@@ -66,12 +66,26 @@ std::optional<std::string> json_string(std::string_view s) {
         }
         if (++i >= s.size() - 1) return std::nullopt;  // a lone backslash before the quote
         switch (c = s[i]) {
-            case '"': case '\\': case '/': out += c; break;
-            case 'b': out += '\b'; break;
-            case 'f': out += '\f'; break;
-            case 'n': out += '\n'; break;
-            case 'r': out += '\r'; break;
-            case 't': out += '\t'; break;
+            case '"':
+            case '\\':
+            case '/':
+                out += c;
+                break;
+            case 'b':
+                out += '\b';
+                break;
+            case 'f':
+                out += '\f';
+                break;
+            case 'n':
+                out += '\n';
+                break;
+            case 'r':
+                out += '\r';
+                break;
+            case 't':
+                out += '\t';
+                break;
             case 'u': {
                 unsigned code = 0;
                 if (i + 4 >= s.size() - 1) return std::nullopt;
@@ -90,7 +104,8 @@ std::optional<std::string> json_string(std::string_view s) {
                 }
                 break;
             }
-            default: return std::nullopt;
+            default:
+                return std::nullopt;
         }
     }
     return out;
@@ -107,32 +122,38 @@ public:
     int integer(const char* name) const {
         const long long value = parsed(name, json_integer, "an integer");
         if (value < 0 || value > kMaxDimension) {
-            throw Error("metadata key " + key_repr(name) + " is out of range: " + std::to_string(value),
-                        source_);
+            throw Error(
+                "metadata key " + key_repr(name) + " is out of range: " + std::to_string(value),
+                source_);
         }
         return static_cast<int>(value);
     }
     std::string object(const char* name) const {
         const std::string_view value = trim(raw(name));
-        if (value.size() < 2 || value.front() != '{' || value.back() != '}') fail(name, "a JSON object");
+        if (value.size() < 2 || value.front() != '{' || value.back() != '}')
+            fail(name, "a JSON object");
         return std::string(value);
     }
 
 private:
-    static std::string key_repr(const char* name) { return detail::py_repr(kMetadataPrefix + std::string(name)); }
+    static std::string key_repr(const char* name) {
+        return detail::py_repr(kMetadataPrefix + std::string(name));
+    }
 
     const std::string& raw(const char* name) const {
         const auto it = props_.find(kMetadataPrefix + std::string(name));
         if (it == props_.end()) {
-            throw Error("metadata key " + key_repr(name) +
-                            " is missing; this is not a gcf export (re-export it with `gcf export`)",
-                        source_);
+            throw Error(
+                "metadata key " + key_repr(name) +
+                    " is missing; this is not a gcf export (re-export it with `gcf export`)",
+                source_);
         }
         return it->second;
     }
 
     template <typename T>
-    T parsed(const char* name, std::optional<T> (*parse)(std::string_view), const char* expected) const {
+    T parsed(const char* name, std::optional<T> (*parse)(std::string_view),
+             const char* expected) const {
         const auto value = parse(raw(name));
         if (!value) fail(name, expected);
         return *value;
@@ -174,6 +195,7 @@ ModelMetadata ModelMetadata::from_props(const std::map<std::string, std::string>
     m.package_version = read.text("package_version");
     m.checkpoint_sha256 = read.text("checkpoint_sha256");
     m.with_attention = read.flag("with_attention");
+    m.precision = read.text("precision");
     m.val_metrics_json = read.object("val_metrics");
     m.convention = read.text("convention");
     m.convention_version = read.integer("convention_version");
@@ -200,8 +222,8 @@ ModelMetadata ModelMetadata::from_props(const std::map<std::string, std::string>
         throw Error("unknown variant " + detail::py_repr(m.variant), source);
     }
     if (m.top_k < 1 || m.top_k > m.k_modes) {
-        throw Error("top_k=" + std::to_string(m.top_k) + " must be between 1 and k_modes=" +
-                        std::to_string(m.k_modes),
+        throw Error("top_k=" + std::to_string(m.top_k) +
+                        " must be between 1 and k_modes=" + std::to_string(m.k_modes),
                     source);
     }
     try {

@@ -13,7 +13,7 @@ namespace {
 
 struct TensorInfo {
     ONNXTensorElementDataType type = ONNX_TENSOR_ELEMENT_DATA_TYPE_UNDEFINED;
-    std::vector<std::int64_t> shape;  // -1 for a symbolic dimension
+    std::vector<std::int64_t> shape;   // -1 for a symbolic dimension
     std::vector<std::string> symbols;  // the symbolic names ("" where fixed or unnamed)
 };
 
@@ -21,8 +21,9 @@ using IoMap = std::map<std::string, TensorInfo>;
 
 Ort::SessionOptions session_options(const Options& options) {
     if (options.intra_threads < 0 || options.inter_threads < 0 || options.max_batch < 1) {
-        throw Error("invalid options: thread counts must be >= 0 (0 = ONNX Runtime's default) "
-                    "and max_batch >= 1");
+        throw Error(
+            "invalid options: thread counts must be >= 0 (0 = ONNX Runtime's default) "
+            "and max_batch >= 1");
     }
     Ort::SessionOptions opts;
     opts.SetIntraOpNumThreads(options.intra_threads);
@@ -75,11 +76,16 @@ std::map<std::string, std::string> read_gcf_props(Ort::Session& session) {
 
 std::string type_text(ONNXTensorElementDataType type) {
     switch (type) {
-        case ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT: return "float32";
-        case ONNX_TENSOR_ELEMENT_DATA_TYPE_BOOL: return "bool";
-        case ONNX_TENSOR_ELEMENT_DATA_TYPE_INT64: return "int64";
-        case ONNX_TENSOR_ELEMENT_DATA_TYPE_UNDEFINED: return "non-tensor";
-        default: return "element type " + std::to_string(type);
+        case ONNX_TENSOR_ELEMENT_DATA_TYPE_FLOAT:
+            return "float32";
+        case ONNX_TENSOR_ELEMENT_DATA_TYPE_BOOL:
+            return "bool";
+        case ONNX_TENSOR_ELEMENT_DATA_TYPE_INT64:
+            return "int64";
+        case ONNX_TENSOR_ELEMENT_DATA_TYPE_UNDEFINED:
+            return "non-tensor";
+        default:
+            return "element type " + std::to_string(type);
     }
 }
 
@@ -88,8 +94,10 @@ std::string shape_text(const TensorInfo& info) {
     std::string out = "[";
     for (std::size_t d = 0; d < info.shape.size(); ++d) {
         out += d ? ", " : "";
-        if (info.shape[d] >= 0) out += std::to_string(info.shape[d]);
-        else out += info.symbols[d].empty() ? "None" : py_repr(info.symbols[d]);
+        if (info.shape[d] >= 0)
+            out += std::to_string(info.shape[d]);
+        else
+            out += info.symbols[d].empty() ? "None" : py_repr(info.symbols[d]);
     }
     return out + "]";
 }
@@ -151,7 +159,8 @@ std::vector<std::int64_t> require_tensor(const IoMap& io, const char* kind, cons
     if (!ok) {
         std::string want = "[";
         for (std::size_t d = 0; d < expected.size(); ++d) {
-            want += (d ? ", " : "") + (expected[d] < 0 ? std::string("?") : std::to_string(expected[d]));
+            want += (d ? ", " : "") +
+                    (expected[d] < 0 ? std::string("?") : std::to_string(expected[d]));
         }
         throw Error(std::string(kind) + " " + name + " is " + type_text(info.type) + " " +
                         shape_text(info) + "; the gcf contract needs " + type_text(type) + " " +
@@ -177,11 +186,6 @@ ModelSession::ModelSession(const std::string& model_path, const Options& options
     }
     metadata = ModelMetadata::from_props(read_gcf_props(session), path);
     spec = metadata.spec();
-    if (options.top_k < 0 || options.top_k > metadata.top_k) {
-        throw Error("top_k must be between 1 and the model's " + std::to_string(metadata.top_k) +
-                    ", got " + std::to_string(options.top_k));
-    }
-    kept_modes = options.top_k > 0 ? options.top_k : metadata.top_k;
 
     const auto [input_names, inputs] = read_io(
         session.GetInputCount(),
@@ -199,7 +203,8 @@ ModelSession::ModelSession(const std::string& model_path, const Options& options
     require_tensor(inputs, "input", kNeighborObs, f32, {-1, n_max, t_obs, 2}, path);
     require_tensor(inputs, "input", kNeighborMask, ONNX_TENSOR_ELEMENT_DATA_TYPE_BOOL, {-1, n_max},
                    path);
-    const auto traj = require_tensor(outputs, "output", kTrajectories, f32, {-1, -1, t_pred, 2}, path);
+    const auto traj =
+        require_tensor(outputs, "output", kTrajectories, f32, {-1, -1, t_pred, 2}, path);
     // A symbolic mode axis is taken to hold top_k modes; onnxruntime refuses the run otherwise.
     output_modes = traj[1] > 0 ? static_cast<int>(traj[1]) : metadata.top_k;
     if (output_modes < metadata.top_k) {

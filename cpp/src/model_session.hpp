@@ -18,8 +18,7 @@ struct ModelSession {
     Ort::MemoryInfo cpu_memory{nullptr};
     ModelMetadata metadata;
     SceneSpec spec;
-    int output_modes = 0;  // modes the model returns
-    int kept_modes = 0;    // modes each Prediction keeps (Options::top_k or the model's top_k)
+    int output_modes = 0;  // modes the model returns (>= metadata.top_k)
     int batch_limit = 0;   // scenes per Run: Options::max_batch, or 1 for a fixed-batch export
 };
 

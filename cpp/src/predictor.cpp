@@ -21,9 +21,9 @@ double seconds_since(Clock::time_point start) {
 void check_history(const Point* points, std::size_t n, std::size_t scene, const std::string& what) {
     for (std::size_t i = 0; i < n; ++i) {
         if (!std::isfinite(points[i].x) || !std::isfinite(points[i].y)) {
-            throw Error("scene " + std::to_string(scene) + ": " + what + " point " + std::to_string(i) +
-                        " is not finite (" + detail::py_str(points[i].x) + ", " +
-                        detail::py_str(points[i].y) + ")");
+            throw Error("scene " + std::to_string(scene) + ": " + what + " point " +
+                        std::to_string(i) + " is not finite (" + detail::py_str(points[i].x) +
+                        ", " + detail::py_str(points[i].y) + ")");
         }
     }
 }
@@ -41,8 +41,9 @@ void validate(const Scene& scene, std::size_t index, const SceneSpec& spec) {
     }
     if (scene.self_index < -1 ||
         scene.self_index >= static_cast<std::ptrdiff_t>(scene.neighbor_count)) {
-        throw Error(where + "self_index " + std::to_string(scene.self_index) + " is not -1 or a row of " +
-                    std::to_string(scene.neighbor_count) + " neighbours");
+        throw Error(where + "self_index " + std::to_string(scene.self_index) +
+                    " is not -1 or a row of " + std::to_string(scene.neighbor_count) +
+                    " neighbours");
     }
     check_history(scene.target, scene.steps, index, "target");
     for (std::size_t c = 0; c < scene.neighbor_count; ++c) {
@@ -58,14 +59,14 @@ struct Predictor::Impl {
 
     // One Run over scenes [first, first + count) of a validated range; count <= batch_limit.
     void run_chunk(const Scene* scenes, std::size_t first, std::size_t count, Prediction* out,
-                   CallTimings& timings);
+                   int top_k, CallTimings& timings);
 
     detail::ModelSession model;
     detail::WorkspacePool pool;
 };
 
 void Predictor::Impl::run_chunk(const Scene* all_scenes, std::size_t first, std::size_t count,
-                                Prediction* all_out, CallTimings& timings) {
+                                Prediction* all_out, int top_k, CallTimings& timings) {
     const SceneSpec& spec = model.spec;
     const Scene* scenes = all_scenes + first;
     Prediction* out = all_out + first;
@@ -90,14 +91,17 @@ void Predictor::Impl::run_chunk(const Scene* all_scenes, std::size_t first, std:
     timings.run_s += seconds_since(start);
 
     start = Clock::now();
-    const int k = model.kept_modes, t_pred = spec.t_pred;
-    const std::size_t traj_values = std::size_t(k) * t_pred * 2;
+    const int k = top_k, t_pred = spec.t_pred, all_k = model.output_modes;
     for (std::size_t b = 0; b < count; ++b) {
         const float* traj = ws.trajectories(b);
         const float* prob = ws.probabilities(b);
         const auto finite = [](float v) { return std::isfinite(v); };
-        if (!std::all_of(traj, traj + traj_values, finite) || !std::all_of(prob, prob + k, finite)) {
-            throw Error("model outputs contain NaN or infinity for scene " + std::to_string(first + b));
+        const std::size_t traj_values =
+            std::size_t(all_k) * t_pred * 2;  // every mode, as Python checks
+        if (!std::all_of(traj, traj + traj_values, finite) ||
+            !std::all_of(prob, prob + all_k, finite)) {
+            throw Error("model outputs contain NaN or infinity for scene " +
+                        std::to_string(first + b));
         }
         Prediction& p = out[b];
         p.modes = k;
@@ -128,20 +132,34 @@ Predictor::Predictor(const std::string& model_path, Options options) {
 
 Predictor::~Predictor() = default;
 
-const ModelMetadata& Predictor::metadata() const { return impl_->model.metadata; }
-const SceneSpec& Predictor::spec() const { return impl_->model.spec; }
-int Predictor::modes() const { return impl_->model.kept_modes; }
+const ModelMetadata& Predictor::metadata() const {
+    return impl_->model.metadata;
+}
+const SceneSpec& Predictor::spec() const {
+    return impl_->model.spec;
+}
+int Predictor::modes() const {
+    return impl_->model.metadata.top_k;
+}
 
-Prediction Predictor::predict(const Scene& scene) const {
+Prediction Predictor::predict(const Scene& scene, int top_k) const {
     Prediction out;
-    predict(&scene, 1, &out);
+    predict(&scene, 1, &out, top_k);
     return out;
 }
 
-void Predictor::predict(const Scene& scene, Prediction& out) const { predict(&scene, 1, &out); }
+void Predictor::predict(const Scene& scene, Prediction& out, int top_k) const {
+    predict(&scene, 1, &out, top_k);
+}
 
-void Predictor::predict(const Scene* scenes, std::size_t count, Prediction* out,
+void Predictor::predict(const Scene* scenes, std::size_t count, Prediction* out, int top_k,
                         CallTimings* timings) const {
+    const int model_k = impl_->model.metadata.top_k;
+    if (top_k < 0 || top_k > model_k) {
+        throw Error("top_k must be between 1 and the model's " + std::to_string(model_k) +
+                    ", got " + std::to_string(top_k));
+    }
+    const int k = top_k == 0 ? model_k : top_k;
     if (count == 0) return;
     if (scenes == nullptr || out == nullptr) throw Error("predict: null scenes or outputs");
     CallTimings local;
@@ -151,7 +169,7 @@ void Predictor::predict(const Scene* scenes, std::size_t count, Prediction* out,
     const std::size_t chunk = static_cast<std::size_t>(impl_->model.batch_limit);
     try {
         for (std::size_t first = 0; first < count; first += chunk) {
-            impl_->run_chunk(scenes, first, std::min(chunk, count - first), out, local);
+            impl_->run_chunk(scenes, first, std::min(chunk, count - first), out, k, local);
         }
     } catch (const Ort::Exception& err) {
         throw Error("onnxruntime: " + detail::first_line(err.what()), impl_->model.path);

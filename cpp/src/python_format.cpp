@@ -3,6 +3,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <string>
 
 namespace gcf::detail {
 
@@ -28,11 +29,33 @@ std::string py_repr(const std::vector<std::string>& items) {
 std::string py_str(double value) {
     if (std::isnan(value)) return "nan";
     if (std::isinf(value)) return value > 0 ? "inf" : "-inf";
+    // Shortest round-trip digits, then Python's layout: fixed for exponents -4..15 (with ".0"
+    // when integral), otherwise d.ddde+XX.
     char buf[64];
-    const auto res = std::to_chars(buf, buf + sizeof buf, value);  // shortest round trip, like repr
-    std::string out(buf, res.ptr);
-    if (out.find_first_of(".eninf") == std::string::npos) out += ".0";
-    return out;
+    const auto res = std::to_chars(buf, buf + sizeof buf, value, std::chars_format::scientific);
+    const std::string sci(buf, res.ptr);
+    const std::size_t e = sci.find('e');
+    const bool negative = sci[0] == '-';
+    std::string digits;
+    for (std::size_t i = negative ? 1 : 0; i < e; ++i) {
+        if (sci[i] != '.') digits += sci[i];
+    }
+    const int exp = std::stoi(sci.substr(e + 1));
+    std::string out = negative ? "-" : "";
+    if (exp >= -4 && exp < 16) {
+        if (exp < 0) {
+            out += "0." + std::string(static_cast<std::size_t>(-exp - 1), '0') + digits;
+        } else {
+            const std::size_t whole = static_cast<std::size_t>(exp) + 1;
+            if (digits.size() < whole) digits.append(whole - digits.size(), '0');
+            const std::string frac = digits.substr(whole);
+            out += digits.substr(0, whole) + "." + (frac.empty() ? "0" : frac);
+        }
+        return out;
+    }
+    out += digits.substr(0, 1) + (digits.size() > 1 ? "." + digits.substr(1) : "");
+    const int mag = exp < 0 ? -exp : exp;
+    return out + (exp < 0 ? "e-" : "e+") + (mag < 10 ? "0" : "") + std::to_string(mag);
 }
 
 std::string py_g(double value) {

@@ -8,9 +8,9 @@
 
 namespace gcf::detail {
 
-std::string py_repr(std::string_view text);              // 'abc' (or "it's")
+std::string py_repr(std::string_view text);                  // 'abc' (or "it's")
 std::string py_repr(const std::vector<std::string>& items);  // ['t', 'x']
-std::string py_str(double value);                         // 0.1, 1e+20, nan, inf
-std::string py_g(double value);                           // f"{value:g}"
+std::string py_str(double value);                            // repr(): 0.1, 100000.0, 1e-05, nan
+std::string py_g(double value);                              // f"{value:g}"
 
 }  // namespace gcf::detail

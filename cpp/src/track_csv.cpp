@@ -27,7 +27,9 @@ struct Row {
     std::vector<std::string> cells;
 };
 
-bool is_space(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\v' || c == '\f'; }
+bool is_space(char c) {
+    return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\v' || c == '\f';
+}
 
 std::string strip(std::string_view s) {
     std::size_t a = 0, b = s.size();
@@ -97,7 +99,7 @@ std::vector<Row> split_rows(const std::string& text, std::optional<char> delimit
     const auto lines = split_lines(text);
     if (!delimiter) {
         const auto first = std::find_if(lines.begin(), lines.end(),
-                                         [](const std::string& l) { return !is_blank(l); });
+                                        [](const std::string& l) { return !is_blank(l); });
         const std::string head = first == lines.end() ? "" : *first;
         delimiter = head.find(',') != std::string::npos    ? ','
                     : head.find('\t') != std::string::npos ? '\t'
@@ -105,7 +107,8 @@ std::vector<Row> split_rows(const std::string& text, std::optional<char> delimit
     }
     std::vector<Row> rows;
     for (std::size_t i = 0; i < lines.size(); ++i) {
-        auto cells = *delimiter == ' ' ? split_whitespace(lines[i]) : split_delimited(lines[i], *delimiter);
+        auto cells =
+            *delimiter == ' ' ? split_whitespace(lines[i]) : split_delimited(lines[i], *delimiter);
         const bool any = std::any_of(cells.begin(), cells.end(),
                                      [](const std::string& c) { return !is_blank(c); });
         if (any) rows.push_back({static_cast<long long>(i + 1), std::move(cells)});
@@ -119,7 +122,8 @@ std::optional<double> parse_float(const std::string& cell) {
     std::string s = strip(cell);
     for (std::size_t i = 0; i < s.size(); ++i) {
         if (s[i] != '_') continue;
-        const bool between_digits = i > 0 && i + 1 < s.size() && std::isdigit(static_cast<unsigned char>(s[i - 1])) &&
+        const bool between_digits = i > 0 && i + 1 < s.size() &&
+                                    std::isdigit(static_cast<unsigned char>(s[i - 1])) &&
                                     std::isdigit(static_cast<unsigned char>(s[i + 1]));
         if (!between_digits) return std::nullopt;
         s.erase(i--, 1);
@@ -167,7 +171,11 @@ std::vector<double> parse_floats(const std::vector<Row>& rows, std::size_t colum
 std::size_t invalid_utf8_at(const std::string& text) {
     for (std::size_t i = 0; i < text.size();) {
         const auto c = static_cast<unsigned char>(text[i]);
-        const std::size_t len = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 0;
+        const std::size_t len = c < 0x80           ? 1
+                                : (c >> 5) == 0x6  ? 2
+                                : (c >> 4) == 0xE  ? 3
+                                : (c >> 3) == 0x1E ? 4
+                                                   : 0;
         if (len == 0 || i + len > text.size()) return i;
         for (std::size_t k = 1; k < len; ++k) {
             if ((static_cast<unsigned char>(text[i + k]) >> 6) != 0x2) return i;
@@ -198,7 +206,8 @@ std::string read_text(const std::string& path) {
 TrackTable read_tracks_csv(const std::string& path, const ColumnMap& columns, double time_unit,
                            bool header, std::optional<char> delimiter) {
     if (!(time_unit > 0 && std::isfinite(time_unit))) {
-        throw Error("time unit must be a positive number of seconds, got " + detail::py_str(time_unit));
+        throw Error("time unit must be a positive number of seconds, got " +
+                    detail::py_str(time_unit));
     }
     const std::string source = path;
     std::vector<Row> rows = split_rows(read_text(path), delimiter);
@@ -250,9 +259,12 @@ TrackTable read_tracks_csv(const std::string& path, const ColumnMap& columns, do
     } catch (const Error& err) {
         // Re-label internal field names with the file's own column names.
         std::optional<std::string> field = err.field();
-        if (field == "time") field = columns.time;
-        else if (field == "x") field = columns.x;
-        else if (field == "y") field = columns.y;
+        if (field == "time")
+            field = columns.time;
+        else if (field == "x")
+            field = columns.x;
+        else if (field == "y")
+            field = columns.y;
         throw Error(err.reason(), err.path(), err.line(), field);
     }
 }

@@ -45,8 +45,9 @@ Ort::IoBinding& Workspace::binding(std::size_t batch) {
                                                 neighbor_shape.data(), neighbor_shape.size()));
     v.push_back(Ort::Value::CreateTensor(cpu, mask_.data(), batch * mask_stride_, mask_shape.data(),
                                          mask_shape.size(), ONNX_TENSOR_ELEMENT_DATA_TYPE_BOOL));
-    v.push_back(Ort::Value::CreateTensor<float>(cpu, trajectories_.data(), batch * trajectories_stride_,
-                                                traj_shape.data(), traj_shape.size()));
+    v.push_back(Ort::Value::CreateTensor<float>(cpu, trajectories_.data(),
+                                                batch * trajectories_stride_, traj_shape.data(),
+                                                traj_shape.size()));
     v.push_back(Ort::Value::CreateTensor<float>(cpu, probabilities_.data(), batch * modes_,
                                                 mode_shape.data(), mode_shape.size()));
     v.push_back(Ort::Value::CreateTensor<std::int64_t>(cpu, mode_indices_.data(), batch * modes_,

@@ -26,9 +26,13 @@ public:
     float* target(std::size_t b) { return target_.data() + b * target_stride_; }
     float* neighbors(std::size_t b) { return neighbors_.data() + b * neighbors_stride_; }
     std::uint8_t* mask(std::size_t b) { return mask_.data() + b * mask_stride_; }
-    const float* trajectories(std::size_t b) const { return trajectories_.data() + b * trajectories_stride_; }
+    const float* trajectories(std::size_t b) const {
+        return trajectories_.data() + b * trajectories_stride_;
+    }
     const float* probabilities(std::size_t b) const { return probabilities_.data() + b * modes_; }
-    const std::int64_t* mode_indices(std::size_t b) const { return mode_indices_.data() + b * modes_; }
+    const std::int64_t* mode_indices(std::size_t b) const {
+        return mode_indices_.data() + b * modes_;
+    }
 
     std::vector<TargetFrame> frames;
     std::vector<std::vector<std::int64_t>> chosen;
@@ -44,8 +48,8 @@ private:
 
     ModelSession& model_;
     std::size_t capacity_ = 0;
-    std::size_t target_stride_ = 0, neighbors_stride_ = 0, mask_stride_ = 0, trajectories_stride_ = 0,
-                modes_ = 0;
+    std::size_t target_stride_ = 0, neighbors_stride_ = 0, mask_stride_ = 0,
+                trajectories_stride_ = 0, modes_ = 0;
     std::vector<float> target_, neighbors_;
     std::vector<std::uint8_t> mask_;  // ONNX bool tensor: one byte per element
     std::vector<float> trajectories_, probabilities_;
@@ -60,7 +64,8 @@ public:
     // Returns its workspace to the pool when destroyed.
     class Lease {
     public:
-        Lease(WorkspacePool& pool, std::unique_ptr<Workspace> ws) : pool_(pool), ws_(std::move(ws)) {}
+        Lease(WorkspacePool& pool, std::unique_ptr<Workspace> ws)
+            : pool_(pool), ws_(std::move(ws)) {}
         ~Lease() { pool_.give_back(std::move(ws_)); }
         Lease(const Lease&) = delete;
         Lease& operator=(const Lease&) = delete;

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Callable, List, Optional
@@ -38,15 +39,41 @@ def train(config: Path = typer.Option(..., "--config", "-c", help="TOML preset (
           overrides: List[str] = typer.Option([], "--set", help="Override: section.key=value."),
           variant: Optional[str] = typer.Option(None, help="base | g-mae | g-hid | gcf."),
           resume: bool = typer.Option(False, help="Continue from OUT/last.pt."),
-          progress: bool = typer.Option(True, help="Show the progress bar.")) -> None:
+          progress: bool = typer.Option(True, help="Show the progress bar."),
+          nproc: int = typer.Option(1, help="Processes on this machine (wraps torchrun)."),
+          dist_backend: str = typer.Option("auto", help="auto (nccl on GPU, else gloo) | gloo "
+                                           "| nccl.")) -> None:
     """Train a model; writes OUT/best.pt (best validation minFDE), last.pt and metrics.jsonl."""
     from gcf_train.config import load_config
+    from gcf_train.distributed import BACKENDS
     from gcf_train.train import train as run_training
 
+    if dist_backend not in BACKENDS:
+        raise GcfError(f"--dist-backend {dist_backend!r} is not one of {list(BACKENDS)}")
     cfg = load_config(config, overrides, variant)
-    best = run_training(cfg, out, resume=resume, show_progress=progress)
-    typer.echo(f"best validation: minADE {best['minADE']:.4f}  minFDE {best['minFDE']:.4f}  "
-               f"-> {out / 'best.pt'}")
+    if nproc > 1:
+        raise typer.Exit(_torchrun(nproc))
+    best = run_training(cfg, out, resume=resume, show_progress=progress, backend=dist_backend)
+    if os.environ.get("RANK", "0") == "0":
+            typer.echo(f"best validation: minADE {best['minADE']:.4f}  minFDE "
+                   f"{best['minFDE']:.4f}  -> {out / 'best.pt'}")
+
+
+def _torchrun(nproc: int) -> int:
+    """Re-launch this very command under torchrun with ``nproc`` local processes."""
+    import subprocess
+
+    args, skip = [], False
+    for arg in sys.argv[1:]:
+        if skip or arg.startswith("--nproc="):
+            skip = False
+            continue
+        skip = arg == "--nproc"
+        if not skip:
+            args.append(arg)
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone",
+           f"--nproc-per-node={nproc}", "-m", "gcf_train", *args]
+    return subprocess.run(cmd).returncode
 
 
 @app.command("eval")

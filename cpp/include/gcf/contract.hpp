@@ -45,7 +45,8 @@ inline constexpr double kGapTolerance = 0.01;
 // Grid snapping slack, in grid units, for times that are a rounding error off a grid point.
 inline constexpr double kGridEps = 1e-6;
 
-// Grid steps n with t_first <= n * dt <= t_last (up to kGridEps), inclusive; empty when last < first.
+// Grid steps n with t_first <= n * dt <= t_last (up to kGridEps), inclusive; empty when last <
+// first.
 struct StepRange {
     std::int64_t first = 0;
     std::int64_t last = -1;

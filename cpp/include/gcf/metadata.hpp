@@ -1,5 +1,6 @@
 // Model facts carried in an ONNX file's custom metadata (mirrors gcf_rt/metadata.py): one key
-// "gcf.<name>" per fact, JSON scalar values. Parsing is separate from ONNX so it can be tested alone.
+// "gcf.<name>" per fact, JSON scalar values. Parsing is separate from ONNX so it can be tested
+// alone.
 #pragma once
 
 #include <map>
@@ -26,6 +27,7 @@ struct ModelMetadata {
     std::string package_version;
     std::string checkpoint_sha256;
     bool with_attention = false;
+    std::string precision;         // "fp32" or "int8" (onnxruntime dynamic quantization)
     std::string val_metrics_json;  // an object this runtime carries but does not interpret
     std::string convention;
     int convention_version = 0;

@@ -27,6 +27,7 @@ struct OnlineOptions {
     // Seconds an agent may stay silent before it is forgotten; must exceed the gap limit
     // dt * (1 + kGapTolerance), or an agent the batch path still interpolates across would go.
     double forget_after = 2.0;
+    int top_k = 0;  // modes per prediction, as Predictor::predict takes it (0 = the model's)
 };
 
 // Predictions at one grid step, one per agent with a full history there, in agent id order.
@@ -68,8 +69,8 @@ private:
         std::int64_t run_start = 0;
         std::int64_t last_step = 0;  // newest grid step with a point in this run
         bool ended = false;
-        std::vector<Point> points;          // ring, slot = step mod size
-        std::vector<std::int64_t> steps;    // step held by each slot (kNoStep when none)
+        std::vector<Point> points;        // ring, slot = step mod size
+        std::vector<std::int64_t> steps;  // step held by each slot (kNoStep when none)
 
         void add(std::int64_t step, Point p);
         bool has(std::int64_t step) const;
@@ -84,7 +85,7 @@ private:
     std::int64_t newest_complete_step(double t) const;
     void predict_at(std::int64_t step);  // fills results_
     void prune(std::int64_t step, double t);
-    void recycle_results();              // empties results_, keeping its buffers in spare_
+    void recycle_results();  // empties results_, keeping its buffers in spare_
 
     const Predictor& predictor_;
     SceneSpec spec_;
@@ -92,6 +93,7 @@ private:
     std::map<std::string, Track, std::less<>> agents_;
     double t_now_ = -std::numeric_limits<double>::infinity();
     std::optional<std::int64_t> last_emitted_;
+    std::int64_t keep_from_ = std::numeric_limits<std::int64_t>::min();  // oldest step still needed
     // Reused across calls so that steady-state frames do not allocate.
     std::vector<std::size_t> order_;
     std::vector<Point> windows_;

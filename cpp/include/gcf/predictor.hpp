@@ -25,16 +25,15 @@ struct Options {
     int inter_threads = 1;        // threads across independent graph nodes
     bool allow_spinning = false;  // spinning ORT worker threads trade CPU for latency
     int max_batch = 256;          // larger batches are run in chunks of this many scenes
-    int top_k = 0;                // modes kept per prediction, <= the model's top_k; 0 = all
 };
 
 // One scene, as views into the caller's memory (nothing is copied or kept).
 struct Scene {
-    const Point* target = nullptr;      // [steps] points, oldest first, world frame (metres)
-    std::size_t steps = 0;              // points per history; must equal the model's t_obs
-    const Point* neighbors = nullptr;   // [neighbor_count][steps] candidate histories
+    const Point* target = nullptr;     // [steps] points, oldest first, world frame (metres)
+    std::size_t steps = 0;             // points per history; must equal the model's t_obs
+    const Point* neighbors = nullptr;  // [neighbor_count][steps] candidate histories
     std::size_t neighbor_count = 0;
-    std::ptrdiff_t self_index = -1;     // row of `neighbors` that is the target itself, or -1
+    std::ptrdiff_t self_index = -1;  // row of `neighbors` that is the target itself, or -1
 };
 
 struct Prediction {
@@ -46,7 +45,9 @@ struct Prediction {
     std::vector<std::int64_t> neighbors;     // chosen rows of Scene::neighbors, nearest first
     std::int64_t neighbors_dropped = 0;      // inside the radius but beyond the model's slots
 
-    const Point* mode(int m) const { return trajectories.data() + static_cast<std::size_t>(m) * steps; }
+    const Point* mode(int m) const {
+        return trajectories.data() + static_cast<std::size_t>(m) * steps;
+    }
 };
 
 // Seconds spent in one predict call, for benchmarks.
@@ -67,13 +68,15 @@ public:
 
     const ModelMetadata& metadata() const;
     const SceneSpec& spec() const;
-    int modes() const;  // modes per Prediction: Options::top_k, or the model's top_k
+    int modes() const;  // modes per Prediction by default: the model's top_k
 
-    // Thread-safe. Throws gcf::Error for bad scenes (NaN/inf, wrong history length, bad
-    // self_index) before running anything, and for ONNX Runtime failures.
-    Prediction predict(const Scene& scene) const;
-    void predict(const Scene& scene, Prediction& out) const;
-    void predict(const Scene* scenes, std::size_t count, Prediction* out,
+    // Thread-safe. top_k (1..modes(), 0 = modes()) keeps the most probable modes and
+    // renormalises their probabilities. Throws gcf::Error for a bad top_k or bad scenes (NaN/inf,
+    // wrong history length, bad self_index) before running anything, and for ONNX Runtime
+    // failures. The batch form fills out[0..count); on error their contents are unspecified.
+    Prediction predict(const Scene& scene, int top_k = 0) const;
+    void predict(const Scene& scene, Prediction& out, int top_k = 0) const;
+    void predict(const Scene* scenes, std::size_t count, Prediction* out, int top_k = 0,
                  CallTimings* timings = nullptr) const;
 
 private:

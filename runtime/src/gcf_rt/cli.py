@@ -5,10 +5,11 @@ Bad input ends with one line on stderr naming file, line and field, and exit cod
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
-from typing import Annotated, Iterator, Optional
+from typing import Annotated, Optional
 
 import typer
 
@@ -91,7 +92,7 @@ def predict(
         write_prediction(result.prediction, out, time_unit)
         if plot is not None:
             _plot(plot, table, result, predictor, at is not None, time_unit)
-        typer.echo(_summary(table, result, predictor, time_unit, time_col), err=True)
+        typer.echo(_summary(table, result, predictor, time_unit, time_col, dt_in), err=True)
 
 
 @app.command()
@@ -125,10 +126,10 @@ def _plot(path: Path, table: TrackTable, result: TrackPrediction, predictor: Pre
 
 
 def _summary(table: TrackTable, result: TrackPrediction, predictor: Predictor, time_unit: float,
-             time_col: str) -> str:
+             time_col: str, dt_in: float | None) -> str:
     """One line for stderr: what was read, predicted, skipped and dropped."""
     prediction, meta = result.prediction, predictor.metadata
-    interval = table.median_interval()
+    interval = table.median_interval() if dt_in is None else dt_in
     sampled = "" if interval is None else f", sampled every {interval:g} s"
     line = (f"gcf-rt: read {len(table)} rows of {len(table.agent_names)} agents (time column "
             f"{time_col!r} in units of {time_unit:g} s{sampled}); predicted "

@@ -14,11 +14,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gcf_rt.errors import GcfError
 from gcf_rt.predictor import Prediction, Predictor, quiet_overflow
 from gcf_rt.scene import Scenes, build_scenes
-from gcf_rt.tracks import GridTracks, grid_steps, interpolate_at, is_gap, table_from_arrays
+from gcf_rt.tracks import (GridTracks, TrackTable, grid_steps, interpolate_at, is_gap,
+                           table_from_arrays)
 
 
 @dataclass
@@ -77,14 +79,14 @@ class OnlinePredictor:
         """Grid points held over all agents (bounded by about T_obs per agent)."""
         return sum(len(a.points) for a in self._agents.values())
 
-    def update(self, t: float, ids, xy) -> Prediction | None:
+    def update(self, t: float, ids: ArrayLike, xy: ArrayLike) -> Prediction | None:
         """Add the frame at time ``t`` (seconds; frames strictly in time order) with agent ``ids``
         and world positions ``xy`` [n, 2]. Returns predictions for every agent with a full history
         at the newest complete grid step, or None when this frame completes no new step."""
         scenes = self.observe(t, ids, xy)
         return None if scenes is None else self.predictor.predict(scenes, top_k=self.top_k)
 
-    def observe(self, t: float, ids, xy) -> Scenes | None:
+    def observe(self, t: float, ids: ArrayLike, xy: ArrayLike) -> Scenes | None:
         """`update` without the model: the world-frame scenes at the newly completed step."""
         frame = self._validated_frame(t, ids, xy)
         dt = self.spec.dt
@@ -102,14 +104,15 @@ class OnlinePredictor:
         self._prune(step, t)
         return scenes
 
-    def _validated_frame(self, t: float, ids, xy):
+    def _validated_frame(self, t: float, ids: ArrayLike, xy: ArrayLike) -> TrackTable:
         if not np.isfinite(t) or t <= self._t_now:
             raise GcfError(f"frame time {t!r} must be finite and later than the previous frame "
                            f"({self._t_now:g} s)")
-        self._t_now = t
         ids = np.asarray(ids).reshape(-1)
         # The batch loader's checks: NaN/inf and one position per agent.
-        return table_from_arrays(np.full(ids.shape[0], t), ids, xy, source=f"frame t={t:g}")
+        frame = table_from_arrays(np.full(ids.shape[0], t), ids, xy, source=f"frame t={t:g}")
+        self._t_now = t
+        return frame
 
     def _add_sample(self, name: str, t: float, xy: np.ndarray) -> None:
         dt = self.spec.dt
@@ -120,7 +123,8 @@ class OnlinePredictor:
             self._start_run(name, agent, t, xy)
             return
         times, points = np.array([agent.t, t]), np.stack([agent.xy, xy])
-        new_steps = [n for n in range(agent.last_step + 1, grid_steps(t, t, dt).stop) if n * dt <= t]
+        newest = grid_steps(t, t, dt).stop  # past the last grid point within slack of t
+        new_steps = [n for n in range(agent.last_step + 1, newest) if n * dt <= t]
         if new_steps:
             grid_t = np.array(new_steps) * dt
             for n, point in zip(new_steps, interpolate_at(times, points, grid_t)):

@@ -1,11 +1,11 @@
-"""`Predictor`: one onnxruntime session over a gcf export; world-frame scenes in, predictions out."""
+"""`Predictor`: one onnxruntime session over a gcf export; world-frame scenes in and out."""
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import onnxruntime as ort
@@ -31,7 +31,7 @@ DEFAULT_PROVIDERS = ("CPUExecutionProvider",)
 
 def quiet_overflow() -> np.errstate:
     """Silence numpy overflow warnings: far-out coordinates overflow to inf, which is harmless
-    (an infinite distance makes no neighbour) or refused by the finiteness checks with a GcfError."""
+    (an infinite distance makes no neighbour) or refused by the finiteness checks (GcfError)."""
     return np.errstate(over="ignore", invalid="ignore")
 
 
@@ -56,12 +56,12 @@ class TensorInfo:
     dtype: str
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly
 class Prediction:
     """World-frame predictions for B scenes, modes ranked by probability (rank 0 = most probable).
 
-    ``trajectories`` [B, k, T_pred, 2] float64 metres; ``probabilities`` [B, k] float64 summing to 1;
-    ``mode_indices`` [B, k] int64, the model's own mode ids. When built from scenes (tracks),
+    ``trajectories`` [B, k, T_pred, 2] float64 metres; ``probabilities`` [B, k] float64 summing
+    to 1; ``mode_indices`` [B, k] int64, the model's own mode ids. When built from scenes (tracks),
     ``agent`` [B] indexes ``agent_names`` and ``step`` [B] is the grid step of the last observation
     (t0 = step * dt seconds); for plain arrays all three are None.
     """
@@ -97,7 +97,7 @@ class Prediction:
                           first.dt, join("agent"), join("step"), first.agent_names)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly
 class TrackPrediction:
     """`Predictor.predict_tracks` result: the predictions, and the agents left out for too little
     history (ids as written in the source)."""
@@ -170,7 +170,7 @@ class Predictor:
                 rows = slice(lo, lo + self.max_batch)
                 trajectories[rows], probabilities[rows], modes[rows] = self._run(
                     scenes.take(rows), k)
-        if from_arrays:
+        if from_arrays or (scenes.agent < 0).any():  # no agent ids to report
             return Prediction(trajectories, probabilities, modes, self.metadata.dt)
         return Prediction(trajectories, probabilities, modes, self.metadata.dt, scenes.agent,
                           scenes.step, scenes.agent_names)
@@ -247,7 +247,8 @@ class Predictor:
     def _check_scenes(self, scenes: Scenes) -> None:
         spec = self.metadata.spec
         n = len(scenes)
-        expected = {"target_obs": (n, spec.t_obs, 2), "neighbor_obs": (n, spec.n_max, spec.t_obs, 2),
+        expected = {"target_obs": (n, spec.t_obs, 2),
+                    "neighbor_obs": (n, spec.n_max, spec.t_obs, 2),
                     "neighbor_mask": (n, spec.n_max)}
         for name, shape in expected.items():
             if getattr(scenes, name).shape != shape:
@@ -351,21 +352,21 @@ def _grid_step(at: float, dt: float) -> int:
 
 def _step_blocks(grid: GridTracks, t_obs: int, steps: np.ndarray | None,
                  limit: int) -> list[np.ndarray]:
-    """Last-observation steps that have scenes, split so that each block holds about ``limit``
-    scenes: scenes are built block by block, keeping memory bounded on long recordings."""
-    long = grid.length >= t_obs
-    first_end = np.sort(grid.start[long] + t_obs - 1)
-    end = np.sort(grid.end[long])
-    if steps is None:
-        steps = (np.arange(first_end[0], end[-1] + 1) if first_end.size
-                 else np.zeros(0, dtype=np.int64))
-    # Segments with first_end <= s <= end; a long segment with end < s also has first_end < s.
-    count = np.searchsorted(first_end, steps, side="right") - np.searchsorted(end, steps)
-    steps, count = steps[count > 0], count[count > 0]
-    if steps.size == 0:
+    """Last-observation steps that have scenes (all, or those of ``steps``), split so that each
+    block holds about ``limit`` scenes: scenes are built block by block, keeping memory bounded
+    on long recordings. Only covered steps are listed, however far apart the tracks lie in time."""
+    long = np.flatnonzero(grid.length >= t_obs)
+    # A segment gives one scene per step from its T_obs-th point to its end.
+    covered = [np.arange(grid.start[s] + t_obs - 1, grid.end[s] + 1) for s in long]
+    have, count = np.unique(np.concatenate(covered) if covered else np.zeros(0, dtype=np.int64),
+                            return_counts=True)
+    if steps is not None:
+        wanted = np.isin(have, steps)
+        have, count = have[wanted], count[wanted]
+    if have.size == 0:
         return []
     block = (np.cumsum(count) - count) // limit
-    return np.split(steps, np.flatnonzero(np.diff(block)) + 1)
+    return np.split(have, np.flatnonzero(np.diff(block)) + 1)
 
 
 def _short_history_agents(grid: GridTracks, t_obs: int, step: int | None) -> np.ndarray:

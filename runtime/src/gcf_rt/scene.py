@@ -140,8 +140,10 @@ def build_scenes(tracks: GridTracks, spec: SceneSpec, *, steps: np.ndarray | Non
     last_end = tracks.end - need_after
     has = last_end >= first_end
     if steps is None:
-        lo, hi = (first_end[has].min(), last_end[has].max()) if has.any() else (0, -1)
-        steps = np.arange(lo, hi + 1)
+        # Only steps some target covers: tracks far apart in time (epoch timestamps, several
+        # recordings) leave no empty range to allocate and walk.
+        ranges = [np.arange(lo, hi + 1) for lo, hi in zip(first_end[has], last_end[has])]
+        steps = np.unique(np.concatenate(ranges)) if ranges else np.zeros(0, dtype=np.int64)
     parts = []
     for step in np.asarray(steps, dtype=np.int64):
         obs_first = step - spec.t_obs + 1

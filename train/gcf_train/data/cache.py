@@ -1,13 +1,16 @@
 """On-disk cache of built scene arrays, keyed by everything that shapes them.
 
-The key covers the recording (path with size and mtime, or the synthetic recipe), the scene
-spec, the loader options and the cache format, so a stale cache can never be read back.
+The key covers the recordings (paths with size and mtime, or the synthetic recipes), the scene
+spec, the loader options and the cache format, so a stale cache is never read back. Each split is
+one folder of ``.npy`` files, opened memory-mapped: a training process touches only the pages of
+the scenes it batches, so memory per process stays bounded however large the split.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import os
+import shutil
 from pathlib import Path
 from typing import Any, Callable
 
@@ -15,7 +18,7 @@ import numpy as np
 
 from gcf_rt.scene import Scenes
 
-FORMAT = 1
+FORMAT = 2
 _FIELDS = ("target_obs", "neighbor_obs", "neighbor_mask", "target_future", "agent",
            "neighbor_agent", "step", "n_dropped", "agent_names")
 
@@ -24,26 +27,35 @@ def cache_dir() -> Path:
     return Path(os.environ.get("GCF_CACHE_DIR", Path.home() / ".cache" / "gcf"))
 
 
-def _key(name: str, spec, options: dict[str, Any]) -> str:
-    stat = None
+def _fingerprint(name: str) -> list:
     path = Path(name)
     if path.is_file():
         st = path.stat()
-        stat = [str(path.resolve()), st.st_size, st.st_mtime_ns]
-    blob = json.dumps({"name": name, "stat": stat, "spec": spec.to_dict(), "options": options,
-                       "format": FORMAT}, sort_keys=True)
+        return [str(path.resolve()), st.st_size, st.st_mtime_ns]
+    return [name]
+
+
+def cache_key(names: list[str], spec, options: dict[str, Any]) -> str:
+    blob = json.dumps({"recordings": [_fingerprint(n) for n in names], "spec": spec.to_dict(),
+                       "options": options, "format": FORMAT}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
-def cached_scenes(name: str, spec, options: dict[str, Any], build: Callable[[], Scenes]) -> Scenes:
-    """Load the scenes of one recording from the cache, or build and store them atomically."""
-    path = cache_dir() / f"scenes-{_key(name, spec, options)}.npz"
-    if path.is_file():
-        with np.load(path, allow_pickle=False) as z:
-            return Scenes(**{f: z[f] for f in _FIELDS})
-    scenes = build()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-    np.savez(tmp, **{f: getattr(scenes, f) for f in _FIELDS})
-    os.replace(tmp, path)
-    return scenes
+def cached_scenes(names: list[str], spec, options: dict[str, Any],
+                  build: Callable[[], Scenes]) -> Scenes:
+    """The scenes of a split from the cache (memory-mapped), or built, stored atomically, and
+    then read back the same way."""
+    folder = cache_dir() / f"scenes-{cache_key(names, spec, options)}"
+    if not (folder / "done").is_file():
+        scenes = build()
+        tmp = folder.with_name(f"{folder.name}.{os.getpid()}.tmp")
+        tmp.mkdir(parents=True, exist_ok=True)
+        for field in _FIELDS:
+            np.save(tmp / f"{field}.npy", getattr(scenes, field), allow_pickle=False)
+        (tmp / "done").write_text("")
+        try:
+            os.replace(tmp, folder)
+        except OSError:  # another process stored the same split first
+            shutil.rmtree(tmp, ignore_errors=True)
+    return Scenes(**{f: np.load(folder / f"{f}.npy", mmap_mode="r", allow_pickle=False)
+                     for f in _FIELDS})

@@ -1,7 +1,7 @@
 """Scenes for a split of any configured source: ETH/UCY, the synthetic ramp, or track CSVs.
 
 Each recording (file or synthetic seed) is resampled and windowed on its own, so that agents of
-different recordings never meet. Built scenes are cached as arrays (see `cache`).
+different recordings never meet. Built splits are cached as arrays (see `cache`).
 """
 from __future__ import annotations
 
@@ -47,16 +47,13 @@ def _recording_scenes(table: TrackTable, spec: SceneSpec, config: DataConfig,
 
 
 def load_split(config: DataConfig, spec: SceneSpec, split: str) -> Scenes:
-    """Every scene (with its future) of one split, built once per recording and cached."""
+    """Every scene (with its future) of one split, built once and cached (memory-mapped)."""
     stride = config.train_stride if split == "train" else config.eval_stride
     names, read = recordings(config, split)
-    parts = [cache.cached_scenes(name, spec, {"dt_in": config.dt_in, "stride": stride,
-                                              "time_unit": config.time_unit,
-                                              "columns": [config.time_col, config.id_col,
-                                                          config.x_col, config.y_col]},
-                                 lambda n=name: _recording_scenes(read(n), spec, config, stride))
-             for name in names]
-    return concat_recordings(parts, spec)
+    options = {"dt_in": config.dt_in, "stride": stride, "time_unit": config.time_unit,
+               "columns": [config.time_col, config.id_col, config.x_col, config.y_col]}
+    return cache.cached_scenes(names, spec, options, lambda: concat_recordings(
+        [_recording_scenes(read(n), spec, config, stride) for n in names], spec))
 
 
 def concat_recordings(parts: list[Scenes], spec: SceneSpec) -> Scenes:

@@ -63,7 +63,7 @@ SCENARIOS = ("diverge", "merge", "mixed")
 
 LANE_WIDTH = 3.5
 RAMP = 3  # index of the ramp lane, right of mainline lanes 0..2
-ROAD_END = 500.0
+ENTRY_M = 150.0  # vehicles enter this far upstream of the view, so entering is never seen
 WARMUP_S = 60.0
 SIM_HZ = 10.0
 NOISE_M = 0.05
@@ -75,15 +75,15 @@ _ARC_STEP = 0.5
 _ARC_LENGTH = 400.0
 
 # Arrivals (veh/h) and shares, indexed by source: lanes 0, 1, 2, on-ramp.
-FLOW_VEH_H = (1400.0, 1500.0, 1200.0, 600.0)
+FLOW_VEH_H = (1400.0, 1500.0, 1200.0, 650.0)
 TRUCK_SHARE = (0.01, 0.06, 0.16, 0.06)
-EXIT_SHARE = (0.05, 0.25, 0.35, 0.0)
+EXIT_SHARE = (0.05, 0.30, 0.35, 0.0)
 
 ENTRY_BRAKE = 0.5     # m/s^2, the most an entering vehicle may have to brake
 MAX_BRAKE = 9.0       # m/s^2, physical limit of any manoeuvre
 SAFE_BRAKE = 4.0      # m/s^2 a lane change may impose on the new follower
-URGENT_BRAKE = 6.0    # ... when a merger is at the end of its lane
-MIN_GAP = 2.0         # m, bumper gap needed front and back to change lanes
+URGENT_BRAKE = 6.0    # ... when a merger or exiter is running out of road
+MIN_GAP = 1.0         # m, bumper gap needed front and back to change lanes (< any gap0)
 KEEP_RIGHT = 0.1      # m/s^2
 EXIT_BIAS = 0.6
 MERGE_BIAS = 1.0
@@ -103,18 +103,32 @@ _KEY = 10_000.0  # lane stride of the (lane, s) sort key; exceeds any s
 
 @dataclass(frozen=True)
 class Layout:
-    """Which ramps a scenario has, and the straight auxiliary lane between them (m)."""
+    """Where lane 3 (the ramp lane) runs beside the mainline, in metres along it.
 
-    on_ramp: bool
-    off_ramp: bool
-    aux_start: float
-    aux_end: float
+    The on-ramp joins the acceleration lane ``merge_start .. merge_end``; the deceleration lane
+    ``diverge_start .. diverge_end`` leads onto the off-ramp. A layout without one gives it zero
+    length at the road's start or end, where no vehicle can use it.
+    """
+
+    merge_start: float
+    merge_end: float
+    diverge_start: float
+    diverge_end: float
+    road_end: float
+
+    @property
+    def on_ramp(self) -> bool:
+        return self.merge_end > 0.0
+
+    @property
+    def off_ramp(self) -> bool:
+        return self.diverge_start < self.road_end
 
 
 LAYOUTS = {
-    "diverge": Layout(on_ramp=False, off_ramp=True, aux_start=180.0, aux_end=330.0),
-    "merge": Layout(on_ramp=True, off_ramp=False, aux_start=170.0, aux_end=320.0),
-    "mixed": Layout(on_ramp=True, off_ramp=True, aux_start=170.0, aux_end=330.0),
+    "diverge": Layout(0.0, 0.0, 180.0, 330.0, 500.0),
+    "merge": Layout(170.0, 320.0, 500.0, 500.0, 500.0),
+    "mixed": Layout(120.0, 250.0, 320.0, 420.0, 550.0),
 }
 
 
@@ -182,7 +196,7 @@ class LaneIndex:
         """The nearest vehicle in ``lane`` ahead of ``s`` (-1 if none).
 
         ``level`` also counts one exactly level with ``s``: for another lane, where it is in the
-        way (two vehicles enter side by side at s = 0), not for one's own lane, where it is oneself.
+        way (two vehicles enter side by side), not for one's own lane, where it is oneself.
         """
         side = "left" if level else "right"
         return self._lookup(lane, np.searchsorted(self.key, lane * _KEY + s, side=side))
@@ -226,9 +240,11 @@ def simulate(scenario: str, seed: int, duration_s: float = 600.0, *,
         t = (sample - warm_samples) / sample_hz + sub * dt
         cars = _spawn(cars, fleet, layout, queues, heads, t)
         if sub == 0 and sample >= warm_samples and cars.s.size:
-            times.append(np.full(cars.s.size, (sample - warm_samples) / sample_hz))
-            ids.append(cars.idx)
-            points.append(_positions(cars, fleet, layout))
+            xy = _positions(cars, fleet, layout)
+            seen = xy[:, 0] >= 0.0  # the camera's view starts at x = 0
+            times.append(np.full(int(seen.sum()), (sample - warm_samples) / sample_hz))
+            ids.append(cars.idx[seen])
+            points.append(xy[seen])
         if cars.s.size:
             cars = _advance(cars, fleet, layout, dt)
 
@@ -289,7 +305,7 @@ def _draw_fleet(rng: np.random.Generator, layout: Layout, t0: float, t1: float) 
 
 def _spawn(cars: Cars, fleet: Fleet, layout: Layout, queues: list[np.ndarray],
            heads: list[int], t: float) -> Cars:
-    """Enter at s = 0 the first waiting arrival of each source whose entry has room.
+    """Enter at s = -ENTRY_M the first waiting arrival of each source whose entry has room.
 
     It enters at the highest speed between the speed of the vehicle ahead and its own desired
     speed at which IDM would brake no harder than ``ENTRY_BRAKE``, and waits while there is none:
@@ -305,7 +321,8 @@ def _spawn(cars: Cars, fleet: Fleet, layout: Layout, queues: list[np.ndarray],
         in_lane = np.flatnonzero((cars.lane == src) | (cars.changing & (cars.from_lane == src)))
         if in_lane.size:
             last = in_lane[np.argmin(cars.s[in_lane])]
-            gap = cars.s[last] - 0.5 * (fleet.length[cars.idx[last]] + fleet.length[i])
+            gap = (cars.s[last] + ENTRY_M
+                   - 0.5 * (fleet.length[cars.idx[last]] + fleet.length[i]))
             trial = np.linspace(v0, min(v0, cars.v[last]), 21)
             one = np.ones_like(trial)
             acc = _idm(trial, v0 * one, fleet.accel[i] * one, fleet.decel[i] * one,
@@ -320,16 +337,16 @@ def _spawn(cars: Cars, fleet: Fleet, layout: Layout, queues: list[np.ndarray],
     if not new:
         return cars
     idx, speed, lane = (np.array(col) for col in zip(*new))
-    zeros = np.zeros(len(new))
-    return cars.append(Cars(idx.astype(np.int64), zeros, speed.astype(float), lane.astype(np.int64),
-                            lane.astype(np.int64), zeros - 1.0, zeros.copy(), fleet.exits[idx]))
+    lane, zeros = lane.astype(np.int64), np.zeros(len(new))
+    return cars.append(Cars(idx.astype(np.int64), zeros - ENTRY_M, speed.astype(float), lane,
+                            lane.copy(), zeros - 1.0, zeros.copy(), fleet.exits[idx]))
 
 
 def _advance(cars: Cars, fleet: Fleet, layout: Layout, dt: float) -> Cars:
     """One time step: accelerations, lane-change decisions, ballistic update, exits."""
     drv = _drivers(fleet, cars.idx)
     index = LaneIndex(cars)
-    v0 = np.where((cars.lane == RAMP) & (cars.exits | (cars.s < layout.aux_start)),
+    v0 = np.where((cars.lane == RAMP) & (cars.exits | (cars.s < layout.merge_start)),
                   drv.v_ramp, drv.v0)
     acc = _accelerations(cars, drv, index, v0, layout)
     movers, targets = _lane_changes(cars, drv, index, acc, v0, layout)
@@ -352,8 +369,8 @@ def _advance(cars: Cars, fleet: Fleet, layout: Layout, dt: float) -> Cars:
     cars.cooldown[done] = np.where(cars.exits[done], EXIT_COOLDOWN_S, COOLDOWN_S)
     # An exiter that can no longer reach the ramp lane before the gore stays on the mainline.
     cars.exits &= ((cars.lane == RAMP)
-                   | (cars.s + cars.v * drv.lc_time <= layout.aux_end + GORE_SLACK_M))
-    gone = cars.s > ROAD_END
+                   | (cars.s + cars.v * drv.lc_time <= layout.diverge_end + GORE_SLACK_M))
+    gone = cars.s > layout.road_end
     return cars.take(~gone) if gone.any() else cars
 
 
@@ -407,7 +424,7 @@ def _lane_end_braking(cars: Cars, drv: Fleet, v0: np.ndarray, layout: Layout) ->
     standstill term to hold them at the end.
     """
     merging = (cars.lane == RAMP) & ~cars.exits
-    gap = layout.aux_end - cars.s - 0.5 * drv.length
+    gap = layout.merge_end - cars.s - 0.5 * drv.length
     hold = _idm(cars.v, v0, drv.accel, drv.decel, np.zeros_like(gap), drv.gap0, gap,
                 np.zeros_like(gap))
     need = cars.v * cars.v / (2.0 * np.maximum(gap - drv.gap0, 0.1))
@@ -419,37 +436,46 @@ def _gap_seeking(cars: Cars, drv: Fleet, index: LaneIndex, v0: np.ndarray,
                  layout: Layout) -> np.ndarray:
     """Gentle braking that makes room for route lane changes (inf where it does not apply).
 
-    A vehicle that must change lanes (a merger on the acceleration lane, an exiter within reach
-    of the gore) keeps behind the vehicle ahead in the lane it needs, braking at most
-    comfortably; a courteous lane-2 driver does the same, at most ``YIELD_BRAKE``, for a merger
-    ahead of it. Each only looks ahead, so none waits on another.
+    A merger on the acceleration lane falls in behind the lane-2 vehicle ahead of it, braking at
+    most comfortably. An exiter within reach of the gore does the same behind the vehicle ahead
+    in the lane it needs, unless they already overlap; a courteous lane-2 driver does it behind
+    a merger ahead of it where braking at most ``YIELD_BRAKE`` suffices. A vehicle already
+    alongside drives on, since stopping there would block the very gap it means to open.
     """
     out = np.full(cars.s.size, np.inf)
     steady = ~cars.changing
-    on_aux = steady & (cars.s >= layout.aux_start) & (cars.s <= layout.aux_end)
-    merger = on_aux & (cars.lane == RAMP) & ~cars.exits
+    on_merge = steady & (cars.s >= layout.merge_start) & (cars.s <= layout.merge_end)
+    merger = on_merge & (cars.lane == RAMP) & ~cars.exits
     exiter = steady & cars.exits & (cars.lane < RAMP) & (_exit_urgency(cars, layout) > 0.0)
     seek = np.flatnonzero(merger | exiter)
     if seek.size:
         need = np.where(merger[seek], RAMP - 1, cars.lane[seek] + 1)
         lead = index.ahead(need, cars.s[seek])
-        # Lane 3 upstream of the auxiliary lane is the on-ramp, not beside the mainline.
-        lead = np.where((need == RAMP) & (cars.s[np.maximum(lead, 0)] < layout.aux_start), -1,
-                        lead)
-        out[seek] = np.maximum(_follow(cars, drv, seek, lead, v0[seek]), -drv.decel[seek])
-    y = np.flatnonzero(on_aux & (cars.lane == RAMP - 1) & (drv.polite > YIELD_POLITENESS))
-    if y.size and layout.on_ramp:
+        # An exiter only lines up with vehicles on the deceleration lane, not with mergers.
+        lead = np.where((need == RAMP) & (cars.s[np.maximum(lead, 0)] < layout.diverge_start),
+                        -1, lead)
+        acc = np.maximum(_follow(cars, drv, seek, lead, v0[seek]), -drv.decel[seek])
+        behind = _bumper_gap(cars, drv, seek, lead) > 0.0
+        out[seek] = np.where(merger[seek] | behind, acc, np.inf)
+    y = np.flatnonzero(on_merge & (cars.lane == RAMP - 1) & (drv.polite > YIELD_POLITENESS))
+    if y.size:
         lead = index.ahead(np.full(y.size, RAMP), cars.s[y])
-        yields = (lead >= 0) & merger[np.maximum(lead, 0)]
-        out[y] = np.where(yields, np.maximum(_follow(cars, drv, y, lead, v0[y]), -YIELD_BRAKE),
-                          np.inf)
+        acc = _follow(cars, drv, y, lead, v0[y])
+        yields = (lead >= 0) & merger[np.maximum(lead, 0)] & (acc >= -YIELD_BRAKE)
+        out[y] = np.where(yields, acc, np.inf)
     return out
 
 
 def _exit_urgency(cars: Cars, layout: Layout) -> np.ndarray:
     """0 .. 1 as the road left for the lane changes an exiter still needs runs out."""
     changes_left = np.maximum(RAMP - cars.lane, 1)
-    return np.clip(1.0 - (layout.aux_end - cars.s) / (changes_left * EXIT_PLAN_M), 0.0, 1.0)
+    return np.clip(1.0 - (layout.diverge_end - cars.s) / (changes_left * EXIT_PLAN_M), 0.0, 1.0)
+
+
+def _merge_progress(s: np.ndarray, layout: Layout) -> np.ndarray:
+    """0 .. 1 along the acceleration lane."""
+    length = max(layout.merge_end - layout.merge_start, 1.0)
+    return np.clip((s - layout.merge_start) / length, 0.0, 1.0)
 
 
 def _lane_changes(cars: Cars, drv: Fleet, index: LaneIndex, acc: np.ndarray, v0: np.ndarray,
@@ -476,20 +502,15 @@ def _lane_changes(cars: Cars, drv: Fleet, index: LaneIndex, acc: np.ndarray, v0:
 def _allowed(cars: Cars, drv: Fleet, tgt: np.ndarray, side: int, layout: Layout) -> np.ndarray:
     """Lanes that exist and routes that permit the change."""
     ok = (tgt >= 0) & (tgt <= RAMP)
-    ok &= (tgt != RAMP) | (cars.exits & _ramp_window(cars, drv, layout, GORE_SLACK_M))
-    ok &= (cars.lane != RAMP) | (~cars.exits & _ramp_window(cars, drv, layout, 0.0))
+    # Changes to or from lane 3 must end beside the mainline (a little past the gore is fine).
+    ends = cars.s + cars.v * drv.lc_time
+    ok &= (tgt != RAMP) | (cars.exits & (cars.s >= layout.diverge_start)
+                           & (ends <= layout.diverge_end + GORE_SLACK_M))
+    ok &= (cars.lane != RAMP) | (~cars.exits & (cars.s >= layout.merge_start)
+                                 & (ends <= layout.merge_end))
     if side < 0:
         ok &= ~cars.exits
     return ok
-
-
-def _ramp_window(cars: Cars, drv: Fleet, layout: Layout, slack: float) -> np.ndarray:
-    """Whether a change to or from lane 3 started now ends by ``slack`` past the auxiliary lane.
-
-    Beyond that lane 3 is the ramp's curve, or nothing where the acceleration lane ends.
-    """
-    return ((cars.s >= layout.aux_start)
-            & (cars.s + cars.v * drv.lc_time <= layout.aux_end + slack))
 
 
 def _mobil_gain(cars: Cars, drv: Fleet, index: LaneIndex, acc: np.ndarray, v0: np.ndarray,
@@ -508,11 +529,10 @@ def _mobil_gain(cars: Cars, drv: Fleet, index: LaneIndex, acc: np.ndarray, v0: n
     o = np.where(has_o, old, cand)
     acc_o = np.where(has_o, _follow(cars, drv, o, index.ahead(lane, s), v0[o]), 0.0)
 
-    limit = SAFE_BRAKE
-    if layout.on_ramp:  # a merger running out of lane accepts a harder cut-in
-        progress = np.clip((s - layout.aux_start) / (layout.aux_end - layout.aux_start), 0, 1)
-        urgent = (lane == RAMP) & ~cars.exits[cand]
-        limit = SAFE_BRAKE + np.where(urgent, (URGENT_BRAKE - SAFE_BRAKE) * progress, 0.0)
+    # A merger or exiter running out of road accepts a harder cut-in.
+    urgency = np.where(cars.exits[cand], _exit_urgency(cars, layout)[cand],
+                       np.where(lane == RAMP, _merge_progress(s, layout), 0.0))
+    limit = SAFE_BRAKE + (URGENT_BRAKE - SAFE_BRAKE) * urgency
     safe = ((_bumper_gap(cars, drv, cand, lead) > MIN_GAP)
             & (_bumper_gap(cars, drv, follow, cand) > MIN_GAP)
             & (acc_self > -limit) & (acc_f > -limit))
@@ -524,12 +544,12 @@ def _route_bias(cars: Cars, cand: np.ndarray, side: int, layout: Layout) -> np.n
     """Extra incentive (m/s^2) towards the lane a vehicle's route or courtesy asks for."""
     s, lane, exits = cars.s[cand], cars.lane[cand], cars.exits[cand]
     if side > 0:
+        # Exiters drive like everybody else until the gore is within reach.
         urgency = _exit_urgency(cars, layout)[cand]
-        return np.where(exits, EXIT_BIAS + URGENCY_BIAS * urgency, KEEP_RIGHT)
-    progress = np.clip((s - layout.aux_start) / (layout.aux_end - layout.aux_start), 0.0, 1.0)
+        return np.where(exits & (urgency > 0.0), EXIT_BIAS + URGENCY_BIAS * urgency, KEEP_RIGHT)
     courtesy = (layout.on_ramp & (lane == RAMP - 1)
-                & (s >= layout.aux_start - COURTESY_AHEAD_M) & (s <= layout.aux_end))
-    return np.where(lane == RAMP, MERGE_BIAS + URGENCY_BIAS * progress,
+                & (s >= layout.merge_start - COURTESY_AHEAD_M) & (s <= layout.merge_end))
+    return np.where(lane == RAMP, MERGE_BIAS + URGENCY_BIAS * _merge_progress(s, layout),
                     np.where(courtesy, COURTESY_BIAS, 0.0))
 
 
@@ -562,14 +582,13 @@ def _lane_xy(lane: np.ndarray, s: np.ndarray, layout: Layout) -> np.ndarray:
     x = s.astype(float)
     y = -(lane + 0.5) * LANE_WIDTH
     ramp = lane == RAMP
-    if layout.on_ramp:  # the on-ramp is the off-ramp arc mirrored in x, ending at aux_start
-        on = ramp & (s < layout.aux_start)
-        dx, dy = _along_arc(layout.aux_start - s[on])
-        x[on], y[on] = layout.aux_start - dx, y[on] + dy
-    if layout.off_ramp:
-        off = ramp & (s > layout.aux_end)
-        dx, dy = _along_arc(s[off] - layout.aux_end)
-        x[off], y[off] = layout.aux_end + dx, y[off] + dy
+    # The on-ramp is the off-ramp's arc mirrored in x, ending where the acceleration lane starts.
+    on = ramp & (s < layout.merge_start)
+    dx, dy = _along_arc(layout.merge_start - s[on])
+    x[on], y[on] = layout.merge_start - dx, y[on] + dy
+    off = ramp & (s > layout.diverge_end)
+    dx, dy = _along_arc(s[off] - layout.diverge_end)
+    x[off], y[off] = layout.diverge_end + dx, y[off] + dy
     return np.stack([x, y], axis=1)
 
 

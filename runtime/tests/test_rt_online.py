@@ -3,8 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
 
 from gcf_rt import GcfError, OnlinePredictor, TrackTable, build_scenes, resample, table_from_arrays
+
+from rt_strategies import track_tables
 
 
 def _frames(table: TrackTable):
@@ -34,15 +37,19 @@ def _assert_online_matches_batch(predictor, table: TrackTable) -> None:
     assert set(emitted) <= batch_steps
     assert len(emitted) >= 0.5 * len(batch_steps), "online output skipped most steps"
     for step, online in emitted.items():
-        expected = batch.take(batch.step == step)
-        assert online.agent_names[online.agent].tolist() == \
-            expected.agent_names[expected.agent].tolist()
-        np.testing.assert_allclose(online.target_obs, expected.target_obs, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(online.neighbor_obs, expected.neighbor_obs, rtol=0, atol=1e-9)
-        np.testing.assert_array_equal(online.neighbor_mask, expected.neighbor_mask)
-        names = lambda s: np.where(s.neighbor_agent >= 0,  # noqa: E731
-                                   s.agent_names[np.maximum(s.neighbor_agent, 0)], "")
-        np.testing.assert_array_equal(names(online), names(expected))
+        _assert_same_scenes(online, batch.take(batch.step == step))
+
+
+def _assert_same_scenes(online, expected) -> None:
+    """Same targets, neighbours and numbers: bitwise, as both use one formula on one sample set
+    (the contract asks for 1e-9)."""
+    ids = lambda s, codes: np.where(codes >= 0, s.agent_names[np.maximum(codes, 0)], "")  # noqa: E731
+    np.testing.assert_array_equal(ids(online, online.agent), ids(expected, expected.agent))
+    np.testing.assert_array_equal(ids(online, online.neighbor_agent),
+                                  ids(expected, expected.neighbor_agent))
+    np.testing.assert_array_equal(online.neighbor_mask, expected.neighbor_mask)
+    np.testing.assert_array_equal(online.target_obs, expected.target_obs)
+    np.testing.assert_array_equal(online.neighbor_obs, expected.neighbor_obs)
 
 
 def test_online_scenes_equal_batch_scenes(predictor, sample_table):
@@ -127,3 +134,19 @@ def test_bad_frames_are_refused_like_bad_rows(predictor):
 def test_forgetting_sooner_than_the_gap_limit_is_refused(predictor):
     with pytest.raises(GcfError, match="gap limit"):
         OnlinePredictor(predictor, forget_after_s=predictor.metadata.dt)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(tracks=track_tables())
+def test_online_equals_batch_on_hostile_tables(predictor, tracks):
+    t, ids, xy = tracks
+    spec = predictor.metadata.spec
+    try:
+        table = table_from_arrays(t, ids, xy)
+    except GcfError:
+        return
+    with np.errstate(over="ignore", invalid="ignore"):
+        # dt_in: the batch refusal of coarse input has no online counterpart
+        batch = build_scenes(resample(table, spec.dt, dt_in=spec.dt), spec)
+    for online in _stream(OnlinePredictor(predictor), table).values():
+        _assert_same_scenes(online, batch.take(batch.step == online.step[0]))

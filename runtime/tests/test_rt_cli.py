@@ -6,14 +6,12 @@ import sys
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 from gcf_rt import ColumnMap, read_tracks_csv
-from gcf_rt.cli import app
 from gcf_rt.metadata import read_metadata
 from gcf_rt.output import CSV_HEADER, format_number
 
-from conftest import read_prediction_csv, run_cli, table_rows, write_csv
+from rt_helpers import invoke_cli, read_prediction_csv, run_cli, table_rows, write_csv
 
 
 def _assert_csv_matches(rows, prediction, time_unit):
@@ -21,15 +19,15 @@ def _assert_csv_matches(rows, prediction, time_unit):
     dt = prediction.dt
     k, t_pred = prediction.trajectories.shape[1:3]
     assert len(rows) == len(prediction) * k * t_pred
-    for b, (agent_id, step) in enumerate(zip(prediction.agent_ids, prediction.step)):
-        t0 = float(format_number(step * dt / time_unit))
-        for mode in range(k):
-            for s in range(1, t_pred + 1):
-                probability, t, x, y = rows[(str(agent_id), t0, mode, s)]
-                assert t == pytest.approx(t0 + s * dt / time_unit, rel=1e-9)
-                assert probability == pytest.approx(prediction.probabilities[b, mode], rel=1e-9)
-                expected = prediction.trajectories[b, mode, s - 1]
-                assert (x, y) == pytest.approx(tuple(expected), rel=1e-9, abs=1e-9)
+    got = np.array([[rows[(str(agent_id), float(format_number(step * dt / time_unit)), mode, s)]
+                     for mode in range(k) for s in range(1, t_pred + 1)]
+                    for agent_id, step in zip(prediction.agent_ids, prediction.step)])
+    got = got.reshape(len(prediction), k, t_pred, 4)  # probability, t, x, y
+    t = prediction.step[:, None] * dt / time_unit + np.arange(1, t_pred + 1) * dt / time_unit
+    np.testing.assert_allclose(got[..., 1], np.broadcast_to(t[:, None], got.shape[:3]), rtol=1e-9)
+    np.testing.assert_allclose(got[..., 0], np.broadcast_to(prediction.probabilities[..., None],
+                                                           got.shape[:3]), rtol=1e-9)
+    np.testing.assert_allclose(got[..., 2:], prediction.trajectories, rtol=1e-9, atol=1e-9)
 
 
 def test_cli_csv_matches_predict_tracks(model_path, predictor, sample_csv, sample_table, tmp_path):
@@ -43,7 +41,7 @@ def test_cli_csv_matches_predict_tracks(model_path, predictor, sample_csv, sampl
 
 
 def test_cli_rows_are_ordered_by_time_agent_mode_step(model_path, sample_csv, sample_table):
-    done = run_cli("predict", sample_csv, "--model", model_path, "--top-k", 2)
+    done = invoke_cli("predict", sample_csv, "--model", model_path, "--top-k", 2)
     assert done.returncode == 0, done.stderr
     code = {name: i for i, name in enumerate(sample_table.agent_names)}
     keys = [(float(r[1]), code[r[0]], int(r[2]), int(r[4]))
@@ -55,7 +53,7 @@ def test_cli_rows_are_ordered_by_time_agent_mode_step(model_path, sample_csv, sa
 def test_cli_json_output(model_path, predictor, sample_csv, sample_table, tmp_path):
     out = tmp_path / "out.json"
     at = float(np.median(predictor.predict_tracks(sample_table).prediction.t0))
-    done = run_cli("predict", sample_csv, "--model", model_path, "--at", at, "--out", out)
+    done = invoke_cli("predict", sample_csv, "--model", model_path, "--at", at, "--out", out)
     assert done.returncode == 0, done.stderr
     document = json.loads(out.read_text())
     expected = predictor.predict_tracks(sample_table, at=at).prediction
@@ -70,7 +68,7 @@ def test_cli_json_output(model_path, predictor, sample_csv, sample_table, tmp_pa
 
 
 def test_info_prints_metadata_and_io(model_path):
-    done = run_cli("info", model_path)
+    done = invoke_cli("info", model_path)
     assert done.returncode == 0, done.stderr
     lines = dict(line.strip().split(": ", 1) for line in done.stdout.splitlines() if ": " in line)
     meta = read_metadata(str(model_path))
@@ -86,7 +84,7 @@ def test_info_prints_metadata_and_io(model_path):
 def test_plot_is_written(model_path, sample_csv, tmp_path):
     pytest.importorskip("matplotlib")
     picture = tmp_path / "scene.png"
-    done = run_cli("predict", sample_csv, "--model", model_path, "--out", tmp_path / "o.csv",
+    done = invoke_cli("predict", sample_csv, "--model", model_path, "--out", tmp_path / "o.csv",
                    "--plot", picture)
     assert done.returncode == 0, done.stderr
     assert picture.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -94,10 +92,9 @@ def test_plot_is_written(model_path, sample_csv, tmp_path):
 
 def test_plot_without_matplotlib_says_how_to_install(model_path, sample_csv, monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # makes `import matplotlib` fail
-    result = CliRunner().invoke(app, ["predict", str(sample_csv), "--model", str(model_path),
-                                      "--plot", str(tmp_path / "p.png")])
-    assert result.exit_code == 2
-    assert "pip install 'gcf-rt[plot]'" in result.output
+    done = invoke_cli("predict", sample_csv, "--model", model_path, "--plot", tmp_path / "p.png")
+    assert done.returncode == 2
+    assert "pip install 'gcf-rt[plot]'" in done.stderr
 
 
 def _frame_numbered_copy(sample_table, tmp_path):
@@ -117,7 +114,7 @@ def test_real_world_columns_and_frame_numbers(model_path, predictor, sample_tabl
                               time_unit=0.1)
     at_s = float(np.median(predictor.predict_tracks(seconds).prediction.t0))
     at_frame = round(at_s * 10)
-    done = run_cli("predict", recording, "--model", model_path, "--time-col", "frame",
+    done = invoke_cli("predict", recording, "--model", model_path, "--time-col", "frame",
                    "--id-col", "track_id", "--x-col", "pos_x", "--y-col", "pos_y",
                    "--time-unit", 0.1, "--at", at_frame)
     assert done.returncode == 0, done.stderr
@@ -140,7 +137,7 @@ def test_utm_scale_coordinates_through_the_cli(model_path, sample_table, tmp_pat
     rows = [[t, a, repr(float(x) + 5e5), repr(float(y) + 4.5e6)]
             for t, a, x, y in table_rows(sample_table)]
     utm = write_csv(tmp_path / "utm.csv", ["t", "agent_id", "x", "y"], rows)
-    base, shifted = (run_cli("predict", f, "--model", model_path) for f in
+    base, shifted = (invoke_cli("predict", f, "--model", model_path) for f in
                      (write_csv(tmp_path / "base.csv", ["t", "agent_id", "x", "y"],
                                 table_rows(sample_table)), utm))
     assert base.returncode == shifted.returncode == 0
@@ -153,7 +150,7 @@ def test_utm_scale_coordinates_through_the_cli(model_path, sample_table, tmp_pat
 def test_short_agents_are_counted_on_stderr(model_path, sample_table, tmp_path):
     rows = table_rows(sample_table) + [["0", "blip", "0", "0"], ["0.1", "blip", "1", "0"]]
     tracks = write_csv(tmp_path / "t.csv", ["t", "agent_id", "x", "y"], rows)
-    done = run_cli("predict", tracks, "--model", model_path, "--out", tmp_path / "o.csv")
+    done = invoke_cli("predict", tracks, "--model", model_path, "--out", tmp_path / "o.csv")
     assert done.returncode == 0, done.stderr
     assert "blip" in done.stderr and "skipped" in done.stderr
     assert "blip" not in (tmp_path / "o.csv").read_text()

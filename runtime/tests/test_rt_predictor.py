@@ -11,7 +11,7 @@ from gcf_rt import GcfError, Predictor, build_scenes, resample, table_from_array
 from gcf_rt.metadata import read_metadata
 from gcf_rt.predictor import SHIPPED_MODEL
 
-from conftest import copy_with_metadata, model_props, moving
+from rt_helpers import copy_with_metadata, model_props, moving
 
 
 def _busiest_scenes(predictor, table):
@@ -107,6 +107,8 @@ def test_targets_alone_and_bad_arrays(predictor):
 
 
 def test_chunked_batches_give_the_same_predictions(model_path, predictor, sample_table):
+    if predictor.metadata.precision == "int8":
+        pytest.skip("dynamic int8 quantisation scales activations per batch: batching matters")
     small = Predictor(model_path, threads=1, max_batch=5)
     a = predictor.predict_tracks(sample_table).prediction
     b = small.predict_tracks(sample_table).prediction
@@ -117,11 +119,11 @@ def test_chunked_batches_give_the_same_predictions(model_path, predictor, sample
 
 
 def test_concurrent_predict_calls_agree(predictor, sample_table):
-    scenes = build_scenes(resample(sample_table, predictor.metadata.dt), predictor.metadata.spec)
+    scenes = _busiest_scenes(predictor, sample_table)
     expected = predictor.predict(scenes).trajectories
     results: list[np.ndarray] = []
-    threads = [threading.Thread(target=lambda: results.append(predictor.predict(scenes).trajectories))
-               for _ in range(4)]
+    work = lambda: results.append(predictor.predict(scenes).trajectories)  # noqa: E731
+    threads = [threading.Thread(target=work) for _ in range(4)]
     for thread in threads:
         thread.start()
     for thread in threads:

@@ -1,0 +1,357 @@
+"""Latency on 2 pinned cores: torch eager, raw onnxruntime, gcf_rt end to end, C++ end to end,
+int8, against the FLOP bound. One run measures everything, so that ratios compare like with like.
+
+    python bench/latency.py            # writes bench/results/latency-<date>.json and prints tables
+    python bench/latency.py --quick    # fewer iterations (smoke check, not for quoting)
+
+Models: the shipped GCF export (models/gcf_synth.pt -> runtime/.../gcf_synth.onnx) and a Base
+model of the same size exported the same way. The Base weights are untrained (the shipped
+modes, random init): latency does not depend on weight values, and this saves a training run.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from gcf_rt.predictor import Predictor
+from gcf_rt.scene import normalize
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scenes import synthetic_world_scenes  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results"
+CHECKPOINT = ROOT / "models" / "gcf_synth.pt"
+CPP_BENCH = ROOT / "cpp" / "build" / "tools" / "gcf_bench"
+BATCHES = (1, 16, 64, 256)
+THREADS = (1, 2)
+CORES = {0, 1}
+
+
+def pin_to_two_cores() -> list[int]:
+    """Pin this process (and the children it starts) to two cores."""
+    available = sorted(os.sched_getaffinity(0))
+    cores = set(available[:2]) if not CORES <= set(available) else CORES
+    os.sched_setaffinity(0, cores)
+    return sorted(cores)
+
+
+def percentiles(times: list[float]) -> dict[str, float]:
+    ms = np.asarray(times) * 1e3
+    p50, p90, p99 = np.percentile(ms, [50, 90, 99])
+    return {"p50_ms": float(p50), "p90_ms": float(p90), "p99_ms": float(p99),
+            "iterations": len(ms), "p99_over_p50": float(p99 / p50)}
+
+
+def time_calls(call, budget_s: float, min_iters: int, warmup: int = 10) -> dict[str, float]:
+    """Warm up, then time ``call`` until both the time budget and the iteration floor are met."""
+    for _ in range(warmup):
+        call()
+    times = []
+    stop = time.perf_counter() + budget_s
+    while time.perf_counter() < stop or len(times) < min_iters:
+        tic = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - tic)
+    return percentiles(times)
+
+
+def machine_info(cores: list[int]) -> dict:
+    cpu = {}
+    for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines():
+        key, _, value = line.partition(":")
+        cpu[key.strip()] = value.strip()
+    flags = cpu.get("Flags", "").split()
+    return {"cpu": cpu.get("Model name"), "cores_pinned": cores,
+            "isa": sorted(f for f in flags if f.startswith(("avx", "amx", "fma", "vnni"))),
+            "python": platform.python_version(), "torch": torch.__version__,
+            "onnxruntime": ort.__version__, "numpy": np.__version__,
+            "openblas_env": {k: os.environ.get(k) for k in ("OPENBLAS_CORETYPE",
+                                                            "OPENBLAS_L2_SIZE")}}
+
+
+def flops_per_scene(model, inputs, top_k: int) -> float:
+    counter = FlopCounterMode(display=False)
+    with torch.inference_mode(), counter:
+        model.predict(*inputs, top_k)
+    return counter.get_total_flops() / inputs[0].shape[0]
+
+
+def gemm_rates(d_model: int, k_modes: int, ffn_mult: int) -> dict:
+    """numpy float32 GEMM GFLOP/s at the model's token-projection and FFN shapes, batch 64.
+
+    OPENBLAS_CORETYPE/L2_SIZE are dropped for this child alone (they select older kernels)."""
+    m, d, f = 64 * k_modes, d_model, ffn_mult * d_model
+    shapes = {f"{m}x{d}x{d}": 7, f"{m}x{d}x{f}": 1, f"{m}x{f}x{d}": 1}  # FLOP share per token
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE",
+                                                            "OPENBLAS_L2_SIZE")}
+    out = {}
+    for threads in THREADS:
+        raw = subprocess.run([sys.executable, str(ROOT / "bench" / "gemm_rate.py"), *shapes,
+                              "--threads", str(threads)], capture_output=True, text=True,
+                             env=env, check=True).stdout
+        result = json.loads(raw)
+        weights = np.array([shapes[s] * int(s.split("x")[2]) for s in shapes], dtype=float)
+        rates = np.array([result["gflops"][s] for s in shapes])
+        result["effective_gflops"] = float(weights.sum() / (weights / rates).sum())
+        out[threads] = result
+    return out
+
+
+def ort_session(path: Path, threads: int, *, level=ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+                spinning: bool | None = None, mode=ort.ExecutionMode.ORT_SEQUENTIAL,
+                profile: str | None = None) -> ort.InferenceSession:
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    opts.graph_optimization_level = level
+    opts.execution_mode = mode
+    if spinning is not None:
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
+    if profile:
+        opts.enable_profiling = True
+        opts.profile_file_prefix = profile
+    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+
+
+def feeds_of(norm) -> dict[str, np.ndarray]:
+    return {"target_obs": norm.target_obs, "neighbor_obs": norm.neighbor_obs,
+            "neighbor_mask": norm.neighbor_mask}
+
+
+def run_cpp(model: Path, batch: int, threads: int, budget_s: float) -> dict | None:
+    """The C++ benchmark binary (built by `make test-cpp`), if present."""
+    if not CPP_BENCH.is_file():
+        return None
+    raw = subprocess.run([str(CPP_BENCH), "--model", str(model), "--batch", str(batch),
+                          "--threads", str(threads), "--seconds", str(budget_s)],
+                         capture_output=True, text=True, check=True).stdout
+    return json.loads(raw)
+
+
+def settings_sweep(path: Path, feeds_by_batch: dict[int, dict], budget_s: float) -> list[dict]:
+    """The onnxruntime CPU settings that matter: optimisation level, threads, spinning, mode."""
+    levels = {"disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+              "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+              "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+              "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL}
+    modes = {"sequential": ort.ExecutionMode.ORT_SEQUENTIAL,
+             "parallel": ort.ExecutionMode.ORT_PARALLEL}
+    rows = []
+    for level_name, level in levels.items():
+        for threads in THREADS:
+            for spinning in (True, False):
+                for mode_name, mode in modes.items():
+                    session = ort_session(path, threads, level=level, spinning=spinning,
+                                          mode=mode)
+                    for batch, feeds in feeds_by_batch.items():
+                        stats = time_calls(lambda: session.run(None, feeds), budget_s, 30)
+                        rows.append({"opt_level": level_name, "threads": threads,
+                                     "spinning": spinning, "mode": mode_name, "batch": batch,
+                                     **stats})
+    return rows
+
+
+def profile_ops(path: Path, feeds: dict, threads: int) -> list[dict]:
+    """Share of kernel time per operator type, from onnxruntime's own profiler."""
+    with tempfile.TemporaryDirectory() as tmp:
+        session = ort_session(path, threads, profile=str(Path(tmp) / "prof"))
+        for _ in range(30):
+            session.run(None, feeds)
+        events = json.loads(Path(session.end_profiling()).read_text())
+    totals: dict[str, float] = {}
+    for e in events:
+        if e.get("cat") == "Node" and e.get("name", "").endswith("_kernel_time"):
+            op = e.get("args", {}).get("op_name", "?")
+            totals[op] = totals.get(op, 0.0) + e["dur"]
+    whole = sum(totals.values()) or 1.0
+    return [{"op": op, "share": t / whole} for op, t in
+            sorted(totals.items(), key=lambda kv: -kv[1])[:8]]
+
+
+def runtime_rss(path: Path, batch: int) -> float:
+    """Peak RSS (MiB) of a fresh process that only imports gcf_rt and predicts one batch."""
+    code = ("import resource, sys, numpy as np\n"
+            "sys.path.insert(0, sys.argv[3])\n"
+            "from scenes import synthetic_world_scenes\n"
+            "from gcf_rt.predictor import Predictor\n"
+            "p = Predictor(sys.argv[1], threads=2)\n"
+            "t, c = synthetic_world_scenes(int(sys.argv[2]), p.metadata.t_obs, 24)\n"
+            "p.predict(t, c)\n"
+            "assert 'torch' not in sys.modules\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n")
+    out = subprocess.run([sys.executable, "-c", code, str(path), str(batch),
+                          str(ROOT / "bench")], capture_output=True, text=True, check=True)
+    return float(out.stdout.strip())
+
+
+def build_models(tmp: Path) -> dict[str, dict]:
+    """The shipped GCF export and a same-size Base export, each with its int8 twin."""
+    from gcf_export.graph import InferenceGraph
+    from gcf_export.quantize import quantize
+    from gcf_export.writer import DEFAULT_OPSET, attach_metadata, trace_to_onnx, write_model
+    from gcf_rt.metadata import read_metadata
+    from gcf_train.checkpoint import load_checkpoint
+    from gcf_train.model import GContextFormer
+
+    ckpt = load_checkpoint(CHECKPOINT)
+    shipped = ROOT / "runtime" / "src" / "gcf_rt" / "models" / "gcf_synth.onnx"
+    meta = read_metadata(str(shipped))
+    torch.manual_seed(0)
+    base_cfg = replace(ckpt.config.model, encoder="standard", decoder="standard")
+    base = GContextFormer(base_cfg, ckpt.spec, ckpt.model.modes.clone()).eval()
+    base_path = tmp / "base.onnx"
+    base_meta = replace(meta, variant="base", checkpoint_sha256="untrained-latency-twin")
+    proto = trace_to_onnx(InferenceGraph(base, meta.top_k, False), DEFAULT_OPSET)
+    attach_metadata(proto, base_meta)
+    write_model(proto, base_path)
+    return {"gcf": {"torch": ckpt.model.eval(), "fp32": shipped,
+                    "int8": shipped.with_name("gcf_synth.int8.onnx"), "meta": meta},
+            "base": {"torch": base, "fp32": base_path, "int8": quantize(base_path, base_meta),
+                     "meta": base_meta}}
+
+
+def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None:
+    meta = m["meta"]
+    for threads in THREADS:
+        torch.set_num_threads(threads)
+        predictors = {p: Predictor(m[p], threads=threads) for p in ("fp32", "int8")}
+        sessions = {p: ort_session(m[p], threads) for p in ("fp32", "int8")}
+        for batch in BATCHES:
+            targets, candidates = synthetic_world_scenes(batch, meta.t_obs, 24, seed=batch)
+            norm = normalize(predictors["fp32"].scenes_from_arrays(targets, candidates))
+            feeds = feeds_of(norm)
+            tensors = tuple(torch.from_numpy(feeds[k]) for k in feeds)
+            min_iters = 50
+
+            def record(path: str, stats: dict | None) -> None:
+                if stats is None:
+                    return
+                rows.append({"model": name, "path": path, "threads": threads, "batch": batch,
+                             **stats, "p50_ms_per_scene": stats["p50_ms"] / batch})
+                print(f"{name:5s} t={threads} B={batch:<4d} {path:22s} p50 {stats['p50_ms']:8.3f}"
+                      f" ms  p99 {stats['p99_ms']:8.3f} ms", flush=True)
+
+            with torch.inference_mode():
+                record("torch eager", time_calls(lambda: m["torch"].predict(*tensors,
+                                                                            meta.top_k),
+                                                 budget_s, min_iters))
+            for precision in ("fp32", "int8"):
+                session, predictor = sessions[precision], predictors[precision]
+                record(f"ort run {precision}", time_calls(lambda: session.run(None, feeds),
+                                                          budget_s, min_iters))
+                record(f"gcf_rt e2e {precision}",
+                       time_calls(lambda: predictor.predict(targets, candidates), budget_s,
+                                  min_iters))
+                cpp = run_cpp(m[precision], batch, threads, budget_s)
+                if cpp is not None:
+                    record(f"cpp e2e {precision}", cpp["predict"])
+                    record(f"cpp run {precision}", cpp["run"])
+
+
+def ratios(rows: list[dict], flops: dict[str, float], gemm: dict) -> list[dict]:
+    """The ratios of the issue, each from figures of this one run."""
+    p50 = {(r["model"], r["path"], r["threads"], r["batch"]): r["p50_ms"] for r in rows}
+    out = []
+    for (model, path, threads, batch), value in p50.items():
+        if path != "ort run fp32":
+            continue
+        key = lambda p: p50.get((model, p, threads, batch))  # noqa: E731
+        bound_ms = flops[model] * batch / (gemm[threads]["effective_gflops"] * 1e9) * 1e3
+        row = {"model": model, "threads": threads, "batch": batch,
+               "ort_vs_eager": key("torch eager") / value,
+               "python_overhead": key("gcf_rt e2e fp32") / value - 1.0,
+               "int8_speedup": value / key("ort run int8"),
+               "flop_bound_ms": bound_ms, "ort_over_bound": value / bound_ms}
+        if key("cpp e2e fp32") is not None:
+            row["cpp_overhead_vs_python_run"] = key("cpp e2e fp32") / value - 1.0
+            row["cpp_overhead_vs_cpp_run"] = key("cpp e2e fp32") / key("cpp run fp32") - 1.0
+            row["cpp_over_bound"] = key("cpp e2e fp32") / bound_ms
+        out.append(row)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short budgets (not for quoting)")
+    args = parser.parse_args()
+    budget = 0.3 if args.quick else 1.5
+    cores = pin_to_two_cores()
+    result: dict = {"date": dt.datetime.now().isoformat(timespec="seconds"),
+                    "machine": machine_info(cores), "budget_s_per_measure": budget}
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        models = build_models(Path(tmp))
+        flops = {}
+        for name, m in models.items():
+            meta = m["meta"]
+            targets, candidates = synthetic_world_scenes(64, meta.t_obs, 24)
+            norm = normalize(Predictor(m["fp32"]).scenes_from_arrays(targets, candidates))
+            tensors = tuple(torch.from_numpy(a) for a in feeds_of(norm).values())
+            flops[name] = flops_per_scene(m["torch"], tensors, meta.top_k)
+            load = []
+            for _ in range(5):
+                tic = time.perf_counter()
+                Predictor(m["fp32"], threads=2)
+                load.append(time.perf_counter() - tic)
+            result.setdefault("load_ms", {})[name] = float(np.median(load) * 1e3)
+            measure_model(name, m, budget, rows)
+        gcf = models["gcf"]
+        feeds_by_batch = {}
+        for batch in (1, 64):
+            t, c = synthetic_world_scenes(batch, gcf["meta"].t_obs, 24, seed=batch)
+            feeds_by_batch[batch] = feeds_of(normalize(Predictor(gcf["fp32"]).scenes_from_arrays(
+                t, c)))
+        result["settings_sweep"] = settings_sweep(gcf["fp32"], feeds_by_batch,
+                                                  0.2 if args.quick else 0.6)
+        result["profile_batch64_2threads"] = profile_ops(gcf["fp32"], feeds_by_batch[64], 2)
+        result["peak_rss_mib"] = {"gcf_rt_batch64": runtime_rss(gcf["fp32"], 64),
+                                  "bench_process": resource.getrusage(
+                                      resource.RUSAGE_SELF).ru_maxrss / 1024}
+        model_cfg = gcf["torch"].config
+    result["gemm"] = gemm_rates(model_cfg.d_model, model_cfg.k_modes, model_cfg.ffn_mult)
+    result["flops_per_scene"] = flops
+    result["measurements"] = rows
+    result["ratios"] = ratios(rows, flops, result["gemm"])
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    out = RESULTS / f"latency-{dt.date.today().isoformat()}.json"
+    out.write_text(json.dumps(result, indent=1) + "\n")
+    print_summary(result)
+    print(f"wrote {out}")
+
+
+def print_summary(result: dict) -> None:
+    print(f"\nFLOPs/scene: " + ", ".join(f"{k} {v / 1e6:.1f} M" for k, v in
+                                          result["flops_per_scene"].items()))
+    for threads, g in result["gemm"].items():
+        print(f"numpy GEMM, {threads} thread(s): {g['effective_gflops']:.0f} GFLOP/s "
+              f"({g['blas'][0]['architecture'] if g['blas'] else '?'})")
+    print("\nmodel thr batch  ort/eager  py-overhead  int8-speedup  ort/bound  cpp/bound")
+    for r in result["ratios"]:
+        print(f"{r['model']:5s} {r['threads']:3d} {r['batch']:5d} {r['ort_vs_eager']:9.2f}x "
+              f"{r['python_overhead']:+11.1%} {r['int8_speedup']:12.2f}x {r['ort_over_bound']:9.2f}x"
+              f" {r.get('cpp_over_bound', float('nan')):9.2f}x")
+    best = min((r for r in result["settings_sweep"] if r["batch"] == 1),
+               key=lambda r: r["p50_ms"])
+    print(f"\nbest ORT settings at batch 1: {best}")
+    print("profile (batch 64, 2 threads): " + ", ".join(
+        f"{p['op']} {p['share']:.0%}" for p in result["profile_batch64_2threads"][:5]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,315 @@
+// The scene contract (contract.hpp) and the track reader, against the rules of gcf_rt's
+// spec/tracks/scene/normalize. No model needed.
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include "check.hpp"
+#include "gcf/contract.hpp"
+#include "gcf/metadata.hpp"
+#include "gcf/track_csv.hpp"
+
+using namespace gcf;
+
+namespace {
+
+std::vector<Point> constant(Point p, int n) {
+    return std::vector<Point>(static_cast<std::size_t>(n), p);
+}
+
+std::string write_temp(const std::string& name, const std::string& text) {
+    const auto dir =
+        std::filesystem::temp_directory_path() / ("gcf_contract_test_" + std::to_string(getpid()));
+    std::filesystem::create_directories(dir);
+    const std::string path = (dir / name).string();
+    std::ofstream(path, std::ios::binary) << text;
+    return path;
+}
+
+SceneSpec spec_with(int t_obs, int n_max, double radius, bool target_as_neighbor = true) {
+    SceneSpec spec;
+    spec.t_obs = t_obs;
+    spec.n_max = n_max;
+    spec.radius = radius;
+    spec.target_as_neighbor = target_as_neighbor;
+    return spec;
+}
+
+}  // namespace
+
+TEST(scene_spec_is_validated_like_python) {
+    SceneSpec ok;
+    ok.validate();
+    CHECK(ok.neighbor_slots() == 31);
+    SceneSpec bad = ok;
+    bad.dt = 0;
+    CHECK_THROWS(bad.validate(), "invalid scene spec SceneSpec(dt=0.0, t_obs=8");
+    bad = ok;
+    bad.dt = std::numeric_limits<double>::quiet_NaN();
+    CHECK_THROWS(bad.validate(), "invalid scene spec");
+    bad = ok;
+    bad.n_max = 1;
+    CHECK_THROWS(bad.validate(), "n_max=1 leaves no neighbour slot");
+}
+
+TEST(grid_is_anchored_at_zero_with_rounding_slack) {
+    const StepRange a = grid_steps(0.0, 1.2, 0.4);
+    CHECK(a.first == 0 && a.last == 3);  // 1.2 / 0.4 = 2.9999999999999996 still reaches step 3
+    const StepRange b = grid_steps(0.05, 0.35, 0.4);
+    CHECK(b.empty() && b.size() == 0);
+    const StepRange c = grid_steps(0.13, 0.9, 0.4);
+    CHECK(c.first == 1 && c.last == 2);
+    const StepRange d = grid_steps(-0.8, -0.4, 0.4);
+    CHECK(d.first == -2 && d.last == -1);
+    CHECK_THROWS(grid_steps(0.0, 1e300, 0.4), "too far from 0");
+}
+
+TEST(gaps_are_longer_than_one_step_plus_tolerance) {
+    CHECK(!is_gap(0.4, 0.4));
+    CHECK(!is_gap(0.403, 0.4));
+    CHECK(is_gap(0.41, 0.4));
+    CHECK(is_gap(std::numeric_limits<double>::infinity(), 0.4));
+}
+
+TEST(interpolation_hits_samples_exactly_and_clamps) {
+    const double t[] = {0.0, 0.3, 0.7};
+    const Point p[] = {{1.0, 2.0}, {4.0, -1.0}, {0.1, 0.2}};
+    for (int i = 0; i < 3; ++i) {
+        const Point q = interpolate_at(t, p, 3, t[i]);
+        CHECK(q.x == p[i].x && q.y == p[i].y);
+    }
+    const Point mid = interpolate_at(t, p, 3, 0.15);
+    CHECK_NEAR(mid.x, 2.5, 1e-12);
+    CHECK_NEAR(mid.y, 0.5, 1e-12);
+    const Point before = interpolate_at(t, p, 3, -1.0), after = interpolate_at(t, p, 3, 5.0);
+    CHECK(before.x == 1.0 && after.x == 0.1 && after.y == 0.2);
+    const Point single = interpolate_at(t, p, 1, 9.0);
+    CHECK(single.x == 1.0 && single.y == 2.0);
+}
+
+TEST(rows_are_validated_and_agents_sorted_as_strings) {
+    const TrackTable table = table_from_rows({0.0, 0.1, 0.0, 0.0}, {"b", "b", "a10", "a9"},
+                                             {{0, 0}, {1, 0}, {2, 0}, {3, 0}});
+    CHECK((table.agent_names == std::vector<std::string>{"a10", "a9", "b"}));
+    CHECK((table.agent == std::vector<std::int64_t>{2, 2, 0, 1}));
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    CHECK_THROWS(table_from_rows({0.0, nan}, {"a", "a"}, {{0, 0}, {1, 1}}, "f.csv"),
+                 "f.csv:2: field 'time': not a finite number (nan)");
+    CHECK_THROWS(table_from_rows({0.0, 0.1}, {"a", "a"}, {{0, 0}, {1, -INFINITY}}, "f.csv"),
+                 "f.csv:2: field 'y': not a finite number (-inf)");
+    CHECK_THROWS(
+        table_from_rows({0.5, 0.5}, {"a", "a"}, {{0, 0}, {1, 1}}, "f.csv"),
+        "f.csv:2: field 'time': agent 'a' has two different positions at time 0.5 (also line 1)");
+    const TrackTable dup =
+        table_from_rows({0.5, 0.5, 0.6}, {"a", "a", "a"}, {{1, 1}, {1, 1}, {2, 2}});
+    CHECK(dup.size() == 2 && dup.dropped_duplicates == 1);
+}
+
+TEST(median_interval_within_agents) {
+    const TrackTable table =
+        table_from_rows({0.0, 0.1, 0.2, 5.0, 5.4}, {"a", "a", "a", "b", "b"}, constant({0, 0}, 5));
+    CHECK_NEAR(*table.median_interval(), 0.1, 1e-12);
+    CHECK(!table_from_rows({0.0}, {"a"}, {{0, 0}}).median_interval());
+}
+
+TEST(resampling_splits_at_gaps_and_interpolates) {
+    // Agent a: 0.0 .. 1.0 every 0.2 s, then a 1.0 s silence, then 2.0 .. 2.8.
+    std::vector<double> t;
+    std::vector<Point> xy;
+    for (double s : {0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 2.0, 2.4, 2.8}) {
+        t.push_back(s);
+        xy.push_back({10.0 * s, -s});
+    }
+    const TrackTable table = table_from_rows(t, std::vector<std::string>(t.size(), "a"), xy);
+    const GridTracks grid = resample(table, 0.4);
+    CHECK(grid.segments() == 2);
+    CHECK(grid.start[0] == 0 && grid.length[0] == 3);  // 0.0, 0.4, 0.8
+    CHECK(grid.start[1] == 5 && grid.length[1] == 3);  // 2.0, 2.4, 2.8
+    CHECK_NEAR(grid.window(0, 1)->x, 4.0, 1e-12);
+    CHECK_THROWS(resample(table, 0.1), "coarser than the model step 0.1 s");
+    CHECK(resample(table, 0.1, 0.1).segments() > 0);  // dt_in given: no refusal
+}
+
+TEST(numpy_sum_is_pairwise) {
+    const double v[9] = {1e16, 1.0, -1e16, 1.0, 3.0, 5.0, 7.0, 11.0, 13.0};
+    const double eight = ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
+    CHECK(numpy_sum(v, 8) == eight);
+    CHECK(numpy_sum(v, 9) == eight + v[8]);
+    double sequential = -0.0;
+    for (int i = 0; i < 5; ++i) sequential += v[i];
+    CHECK(numpy_sum(v, 5) == sequential);
+}
+
+TEST(neighbours_inside_radius_nearest_first_ties_by_index) {
+    const SceneSpec spec = spec_with(4, 4, 30.0);  // 3 neighbour slots
+    const auto target = constant({0, 0}, 4);
+    std::vector<Point> cands;
+    for (const Point p : {Point{30.0, 0.0},    // exactly at the radius: outside ('<')
+                          Point{5.0, 0.0},     // 5 m
+                          Point{0.0, 0.0},     // the target itself (self_index 2)
+                          Point{0.0, -5.0},    // 5 m, later index: after #1
+                          Point{29.99, 0.0},   // inside
+                          Point{1.0, 0.0}}) {  // nearest
+        const auto h = constant(p, 4);
+        cands.insert(cands.end(), h.begin(), h.end());
+    }
+    SelectionScratch scratch;
+    std::vector<std::int64_t> chosen;
+    const std::int64_t dropped =
+        select_neighbors(target.data(), cands.data(), 6, 2, spec, scratch, chosen);
+    CHECK((chosen == std::vector<std::int64_t>{5, 1, 3}));
+    CHECK(dropped == 1);  // 29.99 m did not fit
+    std::vector<double> scratch_steps;
+    CHECK(mean_distance(target.data(), cands.data(), 4, scratch_steps) == 30.0);
+}
+
+TEST(target_frame_puts_origin_last_and_first_point_on_x) {
+    const double e = 500000.0, n = 4.2e6;  // UTM-scale offsets
+    std::vector<Point> hist;
+    for (int i = 0; i < 8; ++i) hist.push_back({e + 3.0 * i, n + 4.0 * i});
+    const TargetFrame frame = TargetFrame::fit(hist.data(), 8);
+    const Point last = frame.forward(hist[7]), first = frame.forward(hist[0]);
+    CHECK(last.x == 0.0 && last.y == 0.0);
+    CHECK_NEAR(first.y, 0.0, 1e-9);
+    CHECK_NEAR(first.x, 35.0, 1e-9);  // |(21, 28)| behind the origin, rotated onto +x
+    for (const Point p : hist) {
+        const Point back = frame.inverse(frame.forward(p));
+        CHECK_NEAR(back.x, p.x, 1e-8);
+        CHECK_NEAR(back.y, p.y, 1e-8);
+    }
+    const auto still = constant({e, n}, 8);
+    const TargetFrame none = TargetFrame::fit(still.data(), 8);
+    CHECK(none.cos == 1.0 && none.sin == 0.0);
+}
+
+TEST(assemble_fills_slot_zero_pads_with_zeros_and_refuses_float_overflow) {
+    const SceneSpec spec = spec_with(2, 4, 30.0);
+    const std::vector<Point> target{{0, 0}, {1, 0}};
+    const std::vector<Point> cands{{5, 5}, {6, 5}};
+    const TargetFrame frame = TargetFrame::fit(target.data(), 2);
+    std::vector<float> t_out(4), n_out(16, 7.0f);
+    std::vector<std::uint8_t> mask(4, 9);
+    assemble(target.data(), cands.data(), {0}, frame, spec, t_out.data(), n_out.data(),
+             mask.data());
+    CHECK((mask == std::vector<std::uint8_t>{1, 1, 0, 0}));
+    CHECK(n_out[0] == t_out[0] && n_out[3] == t_out[3]);
+    for (int i = 8; i < 16; ++i) CHECK(n_out[i] == 0.0f);
+    const std::vector<Point> far{{-1e300, 0}, {1e300, 0}};
+    const TargetFrame far_frame = TargetFrame::fit(far.data(), 2);
+    CHECK_THROWS(assemble(far.data(), cands.data(), {}, far_frame, spec, t_out.data(), n_out.data(),
+                          mask.data()),
+                 "does not fit the model's float32 input");
+}
+
+TEST(scenes_at_takes_segments_covering_the_window) {
+    std::vector<double> t;
+    std::vector<std::string> ids;
+    std::vector<Point> xy;
+    for (int i = 0; i < 10; ++i) {
+        t.push_back(0.4 * i);
+        ids.push_back("long");
+        xy.push_back({1.0 * i, 0});
+        if (i >= 5) {
+            t.push_back(0.4 * i);
+            ids.push_back("late");
+            xy.push_back({1.0 * i, 3});
+        }
+    }
+    const GridTracks grid = resample(table_from_rows(t, ids, xy), 0.4);
+    const SceneSpec spec = spec_with(4, 8, 30.0);
+    const StepRange steps = scene_steps(grid, spec);
+    CHECK(steps.first == 3 && steps.last == 9);
+    CHECK(scenes_at(grid, spec, 3).segments.size() == 1);
+    const StepScenes at9 = scenes_at(grid, spec, 9);
+    CHECK(at9.segments.size() == 2 && at9.windows.size() == 8);
+}
+
+TEST(csv_reader_mirrors_python_messages) {
+    const std::string good =
+        write_temp("good.csv", "\xEF\xBB\xBFt,agent_id,x,y\n0,\"a,1\",1,2\n\n0.1,b,3,4\n");
+    const TrackTable table = read_tracks_csv(good);
+    CHECK(table.size() == 2);
+    CHECK((table.agent_names == std::vector<std::string>{"a,1", "b"}));
+    const std::string frames = write_temp("frames.tsv", "frame\tid\tpx\tpy\n3\tq\t1\t2\n");
+    const TrackTable scaled = read_tracks_csv(frames, ColumnMap{"frame", "id", "px", "py"}, 0.1);
+    CHECK_NEAR(scaled.time[0], 0.3, 1e-15);
+    const std::string spaces = write_temp("spaces.txt", "t agent_id x y\n1   a  2 1_000.5\n");
+    CHECK(read_tracks_csv(spaces).xy[0].y == 1000.5);
+    CHECK_THROWS(read_tracks_csv(write_temp("nocol.csv", "t,id,x,y\n")),
+                 "nocol.csv:1: field 'agent_id': missing column (have ['t', 'id', 'x', 'y'])");
+    CHECK_THROWS(read_tracks_csv(write_temp("text.csv", "t,agent_id,x,y\n0,a,1,2\n1,a,abc,2\n")),
+                 "text.csv:3: field 'x': not a number ('abc')");
+    CHECK_THROWS(read_tracks_csv(write_temp("nan.csv", "t,agent_id,x,y\n0,a,1,nan\n")),
+                 "nan.csv:2: field 'y': not a finite number (nan)");
+    CHECK_THROWS(read_tracks_csv(write_temp("big.csv", "t,agent_id,x,y\n0,a,1e999,0\n")),
+                 "big.csv:2: field 'x': not a finite number (1e999)");
+    CHECK_THROWS(read_tracks_csv(write_temp("width.csv", "t,agent_id,x,y\n0,a,1\n")),
+                 "width.csv:2: expected 4 fields, found 3");
+    CHECK_THROWS(read_tracks_csv(write_temp("noid.csv", "t,agent_id,x,y\n0, ,1,2\n")),
+                 "noid.csv:2: field 'agent_id': empty agent id");
+    CHECK_THROWS(
+        read_tracks_csv(write_temp("dup.csv", "t,agent_id,x,y\n0,a,1,2\n0,a,1,3\n")),
+        "dup.csv:3: field 't': agent 'a' has two different positions at time 0 (also line 2)");
+    CHECK_THROWS(read_tracks_csv(write_temp("empty.csv", "")),
+                 "empty.csv:1: empty file, expected a header row");
+    CHECK_THROWS(read_tracks_csv(write_temp("latin1.csv", "t,agent_id,x,y\n0,\xE9,1,2\n")),
+                 "not UTF-8");
+    CHECK_THROWS(read_tracks_csv("/nonexistent/tracks.csv"),
+                 "/nonexistent/tracks.csv: no such file");
+    CHECK_THROWS(read_tracks_csv(good, {}, 0.0),
+                 "time unit must be a positive number of seconds, got 0.0");
+}
+
+TEST(metadata_parsing_refuses_foreign_models) {
+    std::map<std::string, std::string> props{{"gcf.dt", "0.4"},
+                                             {"gcf.t_obs", "8"},
+                                             {"gcf.t_pred", "12"},
+                                             {"gcf.k_modes", "20"},
+                                             {"gcf.top_k", "6"},
+                                             {"gcf.n_max", "32"},
+                                             {"gcf.radius", "30.0"},
+                                             {"gcf.target_as_neighbor", "true"},
+                                             {"gcf.variant", "\"gcf\""},
+                                             {"gcf.data", "\"eth\""},
+                                             {"gcf.package_version", "\"0.1.0\""},
+                                             {"gcf.checkpoint_sha256", "\"ab\""},
+                                             {"gcf.with_attention", "false"},
+                                             {"gcf.precision", "\"fp32\""},
+                                             {"gcf.val_metrics", "{\"ade\": 1}"},
+                                             {"gcf.convention", "\"gcf-target-frame\""},
+                                             {"gcf.convention_version", "1"},
+                                             {"gcf.stationary_eps", "0.001"},
+                                             {"gcf.schema_version", "1"}};
+    const ModelMetadata m = ModelMetadata::from_props(props, "m.onnx");
+    CHECK(m.t_obs == 8 && m.top_k == 6 && m.variant == "gcf" && m.spec().n_max == 32);
+    const auto with = [&](const std::string& key, const std::string& value) {
+        auto copy = props;
+        copy[key] = value;
+        return copy;
+    };
+    auto missing = props;
+    missing.erase("gcf.dt");
+    CHECK_THROWS(ModelMetadata::from_props(missing, "m.onnx"),
+                 "m.onnx: metadata key 'gcf.dt' is missing");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.schema_version", "2"), "m"),
+                 "metadata schema 2 is not the supported 1");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.convention", "\"other\""), "m"),
+                 "normalization convention other v1");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.convention_version", "2"), "m"),
+                 "gcf-target-frame v2 is not");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.stationary_eps", "0.01"), "m"),
+                 "stationary threshold 0.01 differs");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.variant", "\"xl\""), "m"),
+                 "unknown variant 'xl'");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.t_obs", "eight"), "m"),
+                 "metadata key 'gcf.t_obs' is not JSON");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.t_obs", "1"), "m"), "invalid scene spec");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.n_max", "100000000"), "m"), "out of range");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.top_k", "21"), "m"), "top_k=21");
+}

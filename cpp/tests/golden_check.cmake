@@ -1,0 +1,50 @@
+# gcf_predict against committed goldens (written by `parity.py --write-golden` from the Python
+# CLI). Needs no Python. Skipped when the goldens were made with another model: they hold that
+# model's numbers, which no test asserts on its own.
+# Run as: cmake -DGCF_PREDICT=... -DCOMPARE=... -DMODEL=... -DSAMPLE=... -DGOLDEN=... -DWORK=...
+#         -P golden_check.cmake
+if(NOT EXISTS "${GOLDEN}/cases.txt" OR NOT EXISTS "${GOLDEN}/model.sha256")
+  message("SKIPPED: no goldens in ${GOLDEN} (write them with tests/parity.py --write-golden)")
+  return()
+endif()
+file(SHA256 "${MODEL}" model_sha)
+file(STRINGS "${GOLDEN}/model.sha256" golden_sha LIMIT_COUNT 1)
+if(NOT model_sha STREQUAL golden_sha)
+  message("SKIPPED: goldens were written with model ${golden_sha}, this is ${model_sha}; "
+          "refresh them with tests/parity.py --write-golden")
+  return()
+endif()
+
+file(REMOVE_RECURSE "${WORK}")
+file(MAKE_DIRECTORY "${WORK}")
+file(STRINGS "${GOLDEN}/cases.txt" cases)
+set(failures 0)
+foreach(case IN LISTS cases)
+  string(REPLACE "|" ";" fields "${case}")
+  list(GET fields 0 name)
+  list(GET fields 1 input)
+  list(GET fields 2 args)
+  separate_arguments(args UNIX_COMMAND "${args}")
+  if(input STREQUAL "@SAMPLE@")
+    set(input "${SAMPLE}")
+  else()
+    set(input "${GOLDEN}/${input}")
+  endif()
+  execute_process(COMMAND "${GCF_PREDICT}" "${input}" --model "${MODEL}" ${args}
+                          --out "${WORK}/${name}.csv"
+                  RESULT_VARIABLE rc ERROR_VARIABLE err)
+  if(rc EQUAL 0)
+    execute_process(COMMAND "${COMPARE}" "${GOLDEN}/${name}.expected.csv" "${WORK}/${name}.csv"
+                    RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  endif()
+  string(STRIP "${out}${err}" detail)
+  if(rc EQUAL 0)
+    message("ok   ${name}: ${detail}")
+  else()
+    message("FAIL ${name}: ${detail}")
+    math(EXPR failures "${failures} + 1")
+  endif()
+endforeach()
+if(failures GREATER 0)
+  message(FATAL_ERROR "${failures} golden cases differ")
+endif()

@@ -1,0 +1,274 @@
+"""gcf_predict (C++) against `gcf-rt predict` (Python): same rows, same numbers, same messages.
+
+Runs both command lines on the shipped sample and on generated edge cases (a stationary agent,
+gaps, unsorted rows, UTM-scale offsets, 2.5 Hz input, frame numbers with other column names,
+timestamp jitter, duplicate rows, awkward ids) and on bad files, then compares row by row: keys
+exactly, numbers to 1e-5 relative with a 1e-4 absolute floor. With --write-golden DIR it also
+stores small goldens (one busy time per case, two modes) for tests/golden_check.cmake.
+
+Exit codes: 0 agree, 1 differ, 77 skipped (gcf_rt has no `predict` command yet).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import io
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REL, ABS = 1e-5, 1e-4
+SKIP = 77
+
+
+def world(rng: np.random.Generator, agents: int, seconds: float, rate_hz: float,
+          stationary: int = 0) -> list[tuple[float, str, float, float]]:
+    """Agents walking straight with a little noise (the first `stationary` ones parked)."""
+    rows = []
+    for a in range(agents):
+        start = rng.uniform(0, seconds / 3)
+        stop = rng.uniform(start + seconds / 2, seconds)
+        p, v = rng.uniform(-15, 15, 2), rng.uniform(-1.5, 1.5, 2) * (a >= stationary)
+        for i in range(int((stop - start) * rate_hz)):
+            t = round(start * rate_hz + i) / rate_hz
+            noise = rng.normal(0, 0.02, 2) * (a >= stationary)
+            rows.append((t, f"ped{a}", *(p + v * (t - start) + noise)))
+    return rows
+
+
+def write(path: Path, header: list[str], rows) -> Path:
+    with path.open("w", newline="") as stream:
+        out = csv.writer(stream)
+        out.writerow(header)
+        out.writerows(rows)
+    return path
+
+
+def edge_cases(work: Path) -> list[tuple[str, Path, list[str]]]:
+    """(name, input, extra CLI args) for each generated input."""
+    rng = np.random.default_rng(20240611)
+    head = ["t", "agent_id", "x", "y"]
+    cases = []
+
+    rows = world(rng, 6, 12.0, 10.0, stationary=2)
+    cases.append(("stationary", write(work / "stationary.csv", head, rows), []))
+
+    rows = world(rng, 6, 14.0, 10.0)
+    rows = [r for r in rows if not (r[1] in ("ped0", "ped3") and 5.0 <= r[0] < 6.5)]
+    cases.append(("gap", write(work / "gap.csv", head, rows), []))
+
+    rows = world(rng, 7, 12.0, 10.0)
+    rng.shuffle(rows)
+    cases.append(("unsorted", write(work / "unsorted.csv", head, rows), []))
+
+    rows = [(t, a, x + 512345.678, y + 4201234.5) for t, a, x, y in world(rng, 6, 12.0, 10.0)]
+    cases.append(("utm", write(work / "utm.csv", head, rows), []))
+
+    rows = world(rng, 6, 20.0, 2.5)
+    cases.append(("hz2_5", write(work / "hz2_5.csv", head, rows), []))
+
+    rows = [(round(t * 10), a.replace("ped", "car "), x, y) for t, a, x, y in world(rng, 5, 12.0, 10.0)]
+    cases.append(("frames", write(work / "frames.csv", ["frame", "track", "east", "north"], rows),
+                  ["--time-col", "frame", "--id-col", "track", "--x-col", "east", "--y-col", "north",
+                   "--time-unit", "0.1"]))
+
+    rows = [(t + rng.uniform(-0.02, 0.02), a, x, y) for t, a, x, y in world(rng, 6, 12.0, 10.0)]
+    cases.append(("jitter", write(work / "jitter.csv", head, rows), []))
+
+    # More agents than neighbour slots, on a lattice moving as one: exact distance ties.
+    lattice = [(i, j) for i in range(-3, 4) for j in range(-3, 3)]
+    rows = [(round(f * 0.1, 1), f"lat{n:02d}", 2.0 * i + 0.3 * f, 2.0 * j)
+            for n, (i, j) in enumerate(lattice) for f in range(60)]
+    cases.append(("crowd_ties", write(work / "crowd_ties.csv", head, rows), []))
+
+    # Timestamps a rounding error either side of grid points (inside the 1e-6 step slack).
+    rows = [(t + rng.choice([-1e-9, 1e-9]) if abs(t / 0.4 - round(t / 0.4)) < 1e-9 else t, a, x, y)
+            for t, a, x, y in world(rng, 5, 12.0, 10.0)]
+    cases.append(("near_grid", write(work / "near_grid.csv", head, rows), []))
+
+    rows = world(rng, 5, 12.0, 10.0)
+    rows += rows[::7]
+    names = {"ped0": "a,b", "ped1": 'say "hi"', "ped2": "fußgänger", "ped3": "10", "ped4": "9"}
+    rows = [(t, names[a], x, y) for t, a, x, y in rows]
+    cases.append(("duplicates_and_ids", write(work / "duplicates_and_ids.csv", head, rows), []))
+    return cases
+
+
+def bad_inputs(work: Path) -> list[tuple[str, Path, list[str]]]:
+    head = "t,agent_id,x,y\n"
+    files = {"nan": head + "0,a,1,2\n0.1,a,nan,2\n", "text": head + "0,a,1,2\n0.1,a,1,two\n",
+             "dup": head + "0,a,1,2\n0,a,1,3\n", "nocol": "t,id,x,y\n0,a,1,2\n",
+             "width": head + "0,a,1\n", "empty": ""}
+    cases = []
+    for name, text in files.items():
+        path = work / f"bad_{name}.csv"
+        path.write_text(text)
+        cases.append((f"bad_{name}", path, []))
+    cases.append(("bad_at", work / "stationary.csv", ["--at", "0.123"]))
+    cases.append(("bad_top_k", work / "stationary.csv", ["--top-k", "99"]))
+    cases.append(("bad_coarse", work / "stationary.csv", ["--time-unit", "10"]))
+    return cases
+
+
+def run(cmd: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
+
+def rows_of(path: Path) -> list[list[str]]:
+    return list(csv.reader(io.StringIO(path.read_text())))
+
+
+def close(a: float, b: float) -> bool:
+    return abs(a - b) <= max(ABS, REL * max(abs(a), abs(b)))
+
+
+def compare_csv(expected: Path, actual: Path) -> str | None:
+    """None when equal within tolerance, else the first difference."""
+    want, got = rows_of(expected), rows_of(actual)
+    if len(want) != len(got):
+        return f"{len(got)} rows, expected {len(want)}"
+    if want and want[0] != got[0]:
+        return f"header {got[0]}, expected {want[0]}"
+    for line, (w, g) in enumerate(zip(want[1:], got[1:]), start=2):
+        if len(w) != len(g) or w[0] != g[0] or w[2] != g[2] or w[4] != g[4]:
+            return f"line {line}: {g}, expected {w}"
+        if not all(close(float(a), float(b)) for a, b in zip(w[1:], g[1:])):
+            return f"line {line}: {g}, expected {w}"
+    return None
+
+
+def compare_json(expected: Path, actual: Path) -> str | None:
+    def walk(a, b, where):
+        if isinstance(a, dict):
+            if not isinstance(b, dict) or a.keys() != b.keys():
+                return where
+            return next((w for k in a if (w := walk(a[k], b[k], f"{where}.{k}"))), None)
+        if isinstance(a, list):
+            if not isinstance(b, list) or len(a) != len(b):
+                return where
+            return next((w for i, (x, y) in enumerate(zip(a, b)) if (w := walk(x, y, f"{where}[{i}]"))),
+                        None)
+        if isinstance(a, float) or isinstance(b, float):
+            return None if close(float(a), float(b)) else where
+        return None if a == b else where
+    diff = walk(json.loads(expected.read_text()), json.loads(actual.read_text()), "$")
+    return None if diff is None else f"differs at {diff}"
+
+
+def message(stderr: str, prog: str) -> str:
+    """The last stderr line without the program name, for comparing summaries and errors.
+
+    numpy 2 renders a numpy string's repr as np.str_('a') where numpy 1 wrote 'a'; the
+    gcf_rt messages mean the plain repr, so that wrapper is dropped before comparing.
+    """
+    lines = stderr.strip().splitlines()
+    last = lines[-1].removeprefix(prog + ": ") if lines else ""
+    return re.sub(r"np\.str_\(('(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\")\)", r"\1", last)
+
+
+def busiest_time(path: Path) -> str | None:
+    """t0 with the most predicted agents in a CLI CSV (ties: the earliest)."""
+    counts: dict[str, set] = {}
+    for row in rows_of(path)[1:]:
+        counts.setdefault(row[1], set()).add(row[0])
+    if not counts:
+        return None
+    return max(counts, key=lambda t0: (len(counts[t0]), -float(t0)))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cpp", required=True, help="gcf_predict binary")
+    ap.add_argument("--model", required=True)
+    ap.add_argument("--sample", help="the shipped sample track CSV")
+    ap.add_argument("--work", required=True, help="scratch folder")
+    ap.add_argument("--python", default=sys.executable, help="interpreter with gcf_rt")
+    ap.add_argument("--write-golden", metavar="DIR", help="also write goldens here")
+    opts = ap.parse_args()
+
+    probe = run([opts.python, "-m", "gcf_rt.cli", "predict", "--help"])
+    if probe.returncode != 0:
+        print(f"SKIPPED: `{opts.python} -m gcf_rt.cli predict` is not available:\n{probe.stderr}")
+        return SKIP
+    work = Path(opts.work)
+    shutil.rmtree(work, ignore_errors=True)
+    (work / "out").mkdir(parents=True)
+    cases = []
+    if opts.sample and Path(opts.sample).is_file():
+        sample = Path(opts.sample)
+        cases += [("sample", sample, []), ("sample_top2", sample, ["--top-k", "2"]),
+                  ("sample_json", sample, ["json"])]
+    else:
+        print(f"warning: no sample CSV at {opts.sample}; generated cases only")
+    cases += edge_cases(work)
+    good = len(cases)
+    cases += bad_inputs(work)
+
+    failures, golden = 0, []
+    for index, (name, src, extra) in enumerate(cases):
+        fmt = "json" if extra == ["json"] else "csv"
+        extra = [] if fmt == "json" else extra
+        outs = {side: work / "out" / f"{name}.{side}.{fmt}" for side in ("py", "cpp")}
+        py = run([opts.python, "-m", "gcf_rt.cli", "predict", str(src), "--model", opts.model,
+                  *extra, "--out", str(outs["py"])])
+        cpp = run([opts.cpp, str(src), "--model", opts.model, *extra, "--out", str(outs["cpp"])])
+        problems = []
+        if py.returncode != cpp.returncode:
+            problems.append(f"exit {cpp.returncode}, Python {py.returncode}")
+        py_msg, cpp_msg = message(py.stderr, "gcf-rt"), message(cpp.stderr, "gcf_predict")
+        if py_msg != cpp_msg:
+            problems.append(f"stderr\n    C++:    {cpp_msg}\n    Python: {py_msg}")
+        if index < good and py.returncode == 0 and not problems:
+            diff = (compare_json if fmt == "json" else compare_csv)(outs["py"], outs["cpp"])
+            if diff:
+                problems.append(diff)
+        status = "FAIL" if problems else "ok  "
+        print(f"{status} {name}: {cpp_msg}")
+        for problem in problems:
+            print(f"    {problem}")
+        failures += bool(problems)
+        if index < good and fmt == "csv" and py.returncode == 0 and name != "sample_top2":
+            golden.append((name, src, extra, busiest_time(outs["py"])))
+
+    if opts.write_golden and not failures:
+        write_goldens(Path(opts.write_golden), golden, opts)
+    print(f"{len(cases) - failures}/{len(cases)} cases agree")
+    return 1 if failures else 0
+
+
+def write_goldens(dest: Path, golden, opts) -> None:
+    """Small committed goldens: inputs, Python outputs at one busy time (two modes), the model's
+    sha256; tests/golden_check.cmake replays them with gcf_predict alone."""
+    for old in dest.glob("*"):
+        old.unlink()
+    dest.mkdir(parents=True, exist_ok=True)
+    lines = []
+    for name, src, extra, t0 in golden:
+        if t0 is None:
+            continue
+        args = [*extra, "--at", t0, "--top-k", "2"]
+        if name == "sample":
+            source = "@SAMPLE@"
+        else:
+            shutil.copy(src, dest / src.name)
+            source = src.name
+        expected = dest / f"{name}.expected.csv"
+        done = run([opts.python, "-m", "gcf_rt.cli", "predict", str(src), "--model", opts.model,
+                    *args, "--out", str(expected)])
+        if done.returncode != 0:
+            raise SystemExit(f"golden {name}: {done.stderr}")
+        lines.append("|".join([name, source, " ".join(args)]))
+    (dest / "cases.txt").write_text("\n".join(lines) + "\n")
+    digest = hashlib.sha256(Path(opts.model).read_bytes()).hexdigest()
+    (dest / "model.sha256").write_text(digest + "\n")
+    print(f"wrote {len(lines)} goldens to {dest} (model sha256 {digest[:12]}...)")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

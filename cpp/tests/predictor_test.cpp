@@ -1,0 +1,268 @@
+// gcf::Predictor on the shipped model (path as the first argument): relations that hold for any
+// gcf export (ranked distributions, invariances, batching), hostile scenes and broken models.
+// No assertion depends on one model's numbers.
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include "check.hpp"
+#include "gcf/predictor.hpp"
+#include "onnx_props.hpp"
+#include "scene_fixtures.hpp"
+
+using namespace gcf;
+using namespace gcf::test;
+
+namespace {
+
+const std::string& model_path() {
+    return args().at(0);
+}
+
+const Predictor& shared_predictor() {
+    static const Predictor predictor(model_path());
+    return predictor;
+}
+
+std::string temp_path(const std::string& name) {
+    const auto dir =
+        std::filesystem::temp_directory_path() / ("gcf_predictor_test_" + std::to_string(getpid()));
+    std::filesystem::create_directories(dir);
+    return (dir / name).string();
+}
+
+std::string with_props(const std::string& name, const std::map<std::string, std::string>& props) {
+    const std::string path = temp_path(name);
+    copy_with_props(model_path(), path, props);
+    return path;
+}
+
+bool moving(const Scene& s, double metres = 0.5) {
+    const Point a = s.target[0], b = s.target[s.steps - 1];
+    return std::hypot(b.x - a.x, b.y - a.y) >= metres;
+}
+
+std::vector<Point> transformed(std::vector<Point> rows, double angle, Point shift) {
+    const double c = std::cos(angle), s = std::sin(angle);
+    for (Point& p : rows) p = {c * p.x - s * p.y + shift.x, s * p.x + c * p.y + shift.y};
+    return rows;
+}
+
+}  // namespace
+
+TEST(loads_metadata_once) {
+    const Predictor& p = shared_predictor();
+    const ModelMetadata& m = p.metadata();
+    CHECK(m.schema_version == kSchemaVersion);
+    CHECK(p.modes() == m.top_k && p.modes() >= 1);
+    CHECK(p.spec().t_obs == m.t_obs && p.spec().n_max == m.n_max);
+}
+
+TEST(predictions_are_ranked_distributions_over_the_model_modes) {
+    const Predictor& p = shared_predictor();
+    const int t_obs = p.spec().t_obs;
+    const auto rows = walking_agents(12, t_obs, 1);
+    for (std::size_t i = 0; i < 12; ++i) {
+        const Prediction pred = p.predict(scene_of(rows, t_obs, i));
+        CHECK(pred.modes == p.modes() && pred.steps == p.spec().t_pred);
+        CHECK(pred.trajectories.size() == std::size_t(pred.modes) * pred.steps);
+        double total = 0.0;
+        for (int m = 0; m < pred.modes; ++m) {
+            total += pred.probabilities[m];
+            CHECK(pred.probabilities[m] >= 0.0);
+            if (m > 0) CHECK(pred.probabilities[m] <= pred.probabilities[m - 1]);
+        }
+        CHECK_NEAR(total, 1.0, 1e-12);
+        for (const Point q : pred.trajectories) CHECK(std::isfinite(q.x) && std::isfinite(q.y));
+        CHECK(pred.neighbors.size() <= std::size_t(p.spec().neighbor_slots()));
+        for (const std::int64_t c : pred.neighbors) CHECK(c >= 0 && c < 12 && c != std::int64_t(i));
+    }
+}
+
+TEST(batch_and_chunked_runs_equal_single_runs) {
+    const Predictor& p = shared_predictor();
+    const Predictor chunked(model_path(), Options{1, 1, false, 3});
+    const int t_obs = p.spec().t_obs;
+    const auto rows = walking_agents(10, t_obs, 2);
+    std::vector<Scene> scenes;
+    for (std::size_t i = 0; i < 10; ++i) scenes.push_back(scene_of(rows, t_obs, i));
+    std::vector<Prediction> batch(10), chunks(10);
+    CallTimings timings;
+    p.predict(scenes.data(), scenes.size(), batch.data(), 0, &timings);
+    CHECK(timings.run_s > 0.0);
+    chunked.predict(scenes.data(), scenes.size(), chunks.data());
+    for (std::size_t i = 0; i < 10; ++i) {
+        const Prediction single = p.predict(scenes[i]);
+        for (const Prediction* other : {&batch[i], &chunks[i]}) {
+            CHECK(other->mode_indices == single.mode_indices);
+            CHECK(max_abs_difference(single, *other) <= 1e-4);
+            for (int m = 0; m < single.modes; ++m) {
+                CHECK_NEAR(other->probabilities[m], single.probabilities[m], 1e-5);
+            }
+        }
+    }
+}
+
+TEST(predictions_move_with_the_world) {
+    // The target frame removes translation and rotation, so moving the whole scene moves the
+    // prediction with it (up to float32 rounding of the model inputs).
+    const Predictor& p = shared_predictor();
+    const int t_obs = p.spec().t_obs;
+    const auto rows = walking_agents(8, t_obs, 3);
+    const Point utm{512345.678, 4201234.5};
+    const auto shifted = transformed(rows, 0.0, utm);
+    const double angle = 1.1;
+    const auto turned = transformed(rows, angle, {0, 0});
+    int compared = 0;
+    for (std::size_t i = 0; i < 8; ++i) {
+        const Scene base = scene_of(rows, t_obs, i);
+        if (!moving(base)) continue;
+        const Prediction a = p.predict(base);
+        const Prediction b = p.predict(scene_of(shifted, t_obs, i));
+        const Prediction c = p.predict(scene_of(turned, t_obs, i));
+        CHECK(a.neighbors == b.neighbors && a.neighbors == c.neighbors);
+        CHECK(max_abs_difference(a, b, utm) <= 1e-3);
+        Prediction back = c;
+        for (Point& q : back.trajectories) q = transformed({q}, -angle, {0, 0})[0];
+        CHECK(max_abs_difference(a, back) <= 1e-3);
+        ++compared;
+    }
+    CHECK(compared >= 3);
+}
+
+TEST(neighbours_beyond_the_radius_change_nothing) {
+    const Predictor& p = shared_predictor();
+    const int t_obs = p.spec().t_obs;
+    auto rows = walking_agents(5, t_obs, 4);
+    const Prediction before = p.predict(scene_of(rows, t_obs, 0));
+    const auto far = walking_agents(1, t_obs, 5, {p.spec().radius * 3 + 100.0, 0.0}, 1.0);
+    rows.insert(rows.end(), far.begin(), far.end());
+    const Prediction after = p.predict(scene_of(rows, t_obs, 0));
+    CHECK(same(before, after));
+    Scene alone = scene_of(rows, t_obs, 0);
+    alone.neighbors = nullptr;
+    alone.neighbor_count = 0;
+    alone.self_index = -1;
+    const Prediction solo = p.predict(alone);
+    CHECK(solo.neighbors.empty() && solo.modes == p.modes());
+}
+
+TEST(top_k_keeps_the_most_probable_modes_renormalised) {
+    const Predictor& p = shared_predictor();
+    const int t_obs = p.spec().t_obs;
+    const auto rows = walking_agents(4, t_obs, 6);
+    const Scene scene = scene_of(rows, t_obs, 1);
+    const Prediction all = p.predict(scene);
+    const Prediction one = p.predict(scene, 1);
+    CHECK(one.modes == 1 && one.probabilities[0] == 1.0);
+    CHECK(one.mode_indices[0] == all.mode_indices[0]);
+    CHECK(std::equal(one.trajectories.begin(), one.trajectories.end(), all.trajectories.begin(),
+                     [](Point a, Point b) { return a.x == b.x && a.y == b.y; }));
+    CHECK_THROWS(p.predict(scene, p.modes() + 1), "top_k must be between 1 and the model's");
+    CHECK_THROWS(p.predict(scene, -1), "top_k must be between 1");
+}
+
+TEST(hostile_scenes_are_refused_not_crashed_on) {
+    const Predictor& p = shared_predictor();
+    const int t_obs = p.spec().t_obs;
+    const double nan = std::numeric_limits<double>::quiet_NaN(),
+                 inf = std::numeric_limits<double>::infinity();
+    auto rows = walking_agents(3, t_obs, 7);
+    const Scene good = scene_of(rows, t_obs, 0);
+
+    auto bad_rows = rows;
+    bad_rows[2].x = nan;
+    CHECK_THROWS(p.predict(scene_of(bad_rows, t_obs, 0)),
+                 "scene 0: target point 2 is not finite (nan");
+    bad_rows = rows;
+    bad_rows[std::size_t(t_obs) + 1].y = inf;
+    CHECK_THROWS(p.predict(scene_of(bad_rows, t_obs, 0)), "neighbour 1 point 1 is not finite");
+
+    Scene s = good;
+    s.steps = std::size_t(t_obs) - 1;
+    CHECK_THROWS(p.predict(s), "history has " + std::to_string(t_obs - 1) + " points");
+    s = good;
+    s.steps = 0;
+    CHECK_THROWS(p.predict(s), "history has 0 points");
+    s = good;
+    s.target = nullptr;
+    CHECK_THROWS(p.predict(s), "no target history");
+    s = good;
+    s.neighbors = nullptr;
+    CHECK_THROWS(p.predict(s), "but neighbors is null");
+    s = good;
+    s.self_index = 3;
+    CHECK_THROWS(p.predict(s), "self_index 3");
+    CHECK_THROWS(p.predict(nullptr, 2, nullptr), "null scenes");
+    p.predict(nullptr, 0, nullptr);  // an empty batch is no work
+
+    // Huge but close together: absorbed by the double-precision origin, a finite prediction.
+    std::vector<Point> huge = rows;
+    for (Point& q : huge) q = {q.x + 1e15, q.y - 1e15};
+    const Prediction far = p.predict(scene_of(huge, t_obs, 0));
+    for (const Point q : far.trajectories) CHECK(std::isfinite(q.x) && std::isfinite(q.y));
+    // Spread beyond float32 in the target frame: refused.
+    std::vector<Point> apart = rows;
+    apart[0] = {-1e300, 0};
+    apart[std::size_t(t_obs) - 1] = {1e300, 0};
+    CHECK_THROWS(p.predict(scene_of(apart, t_obs, 0)), "float32");
+    apart[0] = {-1.7e308, 0};
+    apart[std::size_t(t_obs) - 1] = {1.7e308, 0};
+    CHECK_THROWS(p.predict(scene_of(apart, t_obs, 0)), "float32");
+}
+
+TEST(broken_model_files_are_refused) {
+    CHECK_THROWS(Predictor("/nonexistent/model.onnx"),
+                 "/nonexistent/model.onnx: no such model file");
+    CHECK_THROWS(Predictor(std::filesystem::temp_directory_path().string()), "no such model file");
+    const std::string empty = temp_path("empty.onnx");
+    std::ofstream(empty).close();
+    CHECK_THROWS(Predictor{empty}, "cannot load ONNX model");
+    const std::string text = temp_path("text.onnx");
+    std::ofstream(text) << "this is not a model\n";
+    CHECK_THROWS(Predictor{text}, "cannot load ONNX model");
+    const std::string bytes = read_bytes(model_path());
+    const std::string half = temp_path("half.onnx");
+    std::ofstream(half, std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+    CHECK_THROWS(Predictor{half}, "cannot load ONNX model");
+    CHECK_THROWS(Predictor(model_path(), Options{1, 1, false, 0}), "max_batch >= 1");
+    CHECK_THROWS(Predictor(model_path(), Options{-1, 1, false, 8}), "invalid options");
+}
+
+TEST(models_with_wrong_metadata_are_refused) {
+    const auto props = read_props(model_path());
+    CHECK(props.count("gcf.dt") == 1);
+    const auto edit = [&](const std::string& key, const std::optional<std::string>& value) {
+        auto copy = props;
+        if (value)
+            copy[key] = *value;
+        else
+            copy.erase(key);
+        return copy;
+    };
+    const Predictor same_props(with_props("same.onnx", props));
+    CHECK(same_props.metadata().t_obs == shared_predictor().metadata().t_obs);
+    CHECK_THROWS(Predictor(with_props("none.onnx", {})),
+                 "metadata key 'gcf.dt' is missing; this is not a gcf export");
+    CHECK_THROWS(Predictor(with_props("no_tobs.onnx", edit("gcf.t_obs", std::nullopt))),
+                 "'gcf.t_obs' is missing");
+    CHECK_THROWS(Predictor(with_props("schema.onnx", edit("gcf.schema_version", "2"))),
+                 "metadata schema 2 is not the supported 1");
+    CHECK_THROWS(Predictor(with_props("conv.onnx", edit("gcf.convention", "\"world-frame\""))),
+                 "normalization convention world-frame");
+    CHECK_THROWS(Predictor(with_props("eps.onnx", edit("gcf.stationary_eps", "0.1"))),
+                 "stationary threshold 0.1 differs");
+    CHECK_THROWS(Predictor(with_props("json.onnx", edit("gcf.radius", "thirty"))),
+                 "'gcf.radius' is not JSON");
+    const int t_obs = shared_predictor().spec().t_obs;
+    CHECK_THROWS(Predictor(with_props("tobs.onnx", edit("gcf.t_obs", std::to_string(t_obs + 1)))),
+                 "input target_obs has shape");
+    const int n_max = shared_predictor().spec().n_max;
+    CHECK_THROWS(Predictor(with_props("nmax.onnx", edit("gcf.n_max", std::to_string(n_max + 1)))),
+                 "has shape");
+}

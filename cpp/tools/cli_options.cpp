@@ -1,0 +1,113 @@
+#include "cli_options.hpp"
+
+#include <charconv>
+#include <cmath>
+#include <cstdlib>
+#include <functional>
+#include <map>
+#include <string_view>
+
+namespace gcf::cli {
+namespace {
+
+// Python's float() for option values: optional sign, decimal or inf/nan, surrounding spaces.
+double parse_number(const std::string& option, const std::string& text) {
+    std::string_view s = text;
+    while (!s.empty() && s.front() == ' ') s.remove_prefix(1);
+    while (!s.empty() && s.back() == ' ') s.remove_suffix(1);
+    if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+    double value = 0.0;
+    const auto res = std::from_chars(s.data(), s.data() + s.size(), value);
+    if (s.empty() || res.ptr != s.data() + s.size() || res.ec == std::errc::invalid_argument) {
+        throw UsageError("invalid value for " + option + ": '" + text + "' is not a valid float");
+    }
+    if (res.ec == std::errc::result_out_of_range)
+        value = std::strtod(std::string(s).c_str(), nullptr);
+    return value;
+}
+
+int parse_integer(const std::string& option, const std::string& text) {
+    int value = 0;
+    const char* end = text.data() + text.size();
+    const auto res = std::from_chars(text.data() + (!text.empty() && text[0] == '+'), end, value);
+    if (text.empty() || res.ec != std::errc() || res.ptr != end) {
+        throw UsageError("invalid value for " + option + ": '" + text + "' is not a valid integer");
+    }
+    return value;
+}
+
+}  // namespace
+
+const char* usage() {
+    return "Usage: gcf_predict TRACKS --model MODEL.onnx [options]\n"
+           "\n"
+           "Predict every agent with enough history; write one CSV row per predicted point\n"
+           "(agent_id,t0,mode,probability,step,t,x,y). Same options and output as `gcf-rt "
+           "predict`.\n"
+           "\n"
+           "Options:\n"
+           "  --model PATH       ONNX export to use (required)\n"
+           "  --time-col NAME    time column [t]\n"
+           "  --id-col NAME      agent id column [agent_id]\n"
+           "  --x-col NAME       x column, metres [x]\n"
+           "  --y-col NAME       y column, metres [y]\n"
+           "  --time-unit S      seconds per unit of the time column: 1 for seconds, 0.1 for 10 "
+           "Hz\n"
+           "                     frame numbers [1]\n"
+           "  --dt-in S          input sampling interval in seconds (inferred when omitted)\n"
+           "  --at T             predict only from this time (time-column units, on the model "
+           "grid)\n"
+           "  --top-k K          keep the K most probable modes (at most the model's)\n"
+           "  --out FILE         output file, .csv or .json (default: CSV on stdout)\n"
+           "  --help             show this message\n"
+           "\n"
+           "Bad input ends with one line on stderr naming file, line and field, and exit code 2.\n";
+}
+
+CliOptions parse_cli(int argc, const char* const* argv) {
+    CliOptions opts;
+    using Setter = std::function<void(const std::string& option, const std::string& value)>;
+    const std::map<std::string, Setter> setters{
+        {"--model", [&](auto&, auto& v) { opts.model = v; }},
+        {"--time-col", [&](auto&, auto& v) { opts.columns.time = v; }},
+        {"--id-col", [&](auto&, auto& v) { opts.columns.agent = v; }},
+        {"--x-col", [&](auto&, auto& v) { opts.columns.x = v; }},
+        {"--y-col", [&](auto&, auto& v) { opts.columns.y = v; }},
+        {"--time-unit", [&](auto& o, auto& v) { opts.time_unit = parse_number(o, v); }},
+        {"--dt-in", [&](auto& o, auto& v) { opts.dt_in = parse_number(o, v); }},
+        {"--at", [&](auto& o, auto& v) { opts.at = parse_number(o, v); }},
+        {"--top-k", [&](auto& o, auto& v) { opts.top_k = parse_integer(o, v); }},
+        {"--out", [&](auto&, auto& v) { opts.out = v; }},
+    };
+    bool options_done = false;
+    for (int i = 1; i < argc; ++i) {
+        const std::string arg = argv[i];
+        if (!options_done && arg == "--") {
+            options_done = true;
+        } else if (!options_done && (arg == "--help" || arg == "-h")) {
+            opts.help = true;
+        } else if (!options_done && arg.size() > 1 && arg[0] == '-') {
+            const std::size_t eq = arg.find('=');
+            const std::string name = arg.substr(0, eq);
+            const auto it = setters.find(name);
+            if (it == setters.end()) throw UsageError("no such option: " + name);
+            if (eq != std::string::npos) {
+                it->second(name, arg.substr(eq + 1));
+            } else if (i + 1 < argc) {
+                it->second(name, argv[++i]);
+            } else {
+                throw UsageError("option " + name + " requires an argument");
+            }
+        } else if (opts.tracks.empty()) {
+            opts.tracks = arg;
+        } else {
+            throw UsageError("got unexpected extra argument (" + arg + ")");
+        }
+    }
+    if (opts.help) return opts;
+    if (opts.tracks.empty()) throw UsageError("missing argument 'TRACKS'");
+    if (opts.model.empty()) throw UsageError("missing option '--model'");
+    return opts;
+}
+
+}  // namespace gcf::cli

@@ -1,0 +1,189 @@
+// gcf_bench: latency of gcf::Predictor. Builds B scenes (from a track CSV, or synthetic walkers),
+// warms up, then times W + N batch predict calls and reports, per call, the end-to-end time and
+// the ONNX Runtime Run time alone as p50/p90/p99 JSON on stdout.
+//
+//   gcf_bench --model M.onnx [--csv tracks.csv] [--batch 1] [--iterations 1000] [--warmup 50]
+//             [--intra-threads 1] [--inter-threads 1] [--spin] [--agents 16] [--seed 1]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "gcf/contract.hpp"
+#include "gcf/error.hpp"
+#include "gcf/predictor.hpp"
+#include "gcf/track_csv.hpp"
+
+namespace {
+
+using namespace gcf;
+
+struct BenchOptions {
+    std::string model, csv;
+    int batch = 1, iterations = 1000, warmup = 50, agents = 16;
+    unsigned seed = 1;
+    Options predictor;
+};
+
+// Scene histories with their candidate rows: scene i uses rows[group] with self_index.
+struct SceneSet {
+    std::vector<std::vector<Point>> groups;  // each [agents][t_obs]
+    std::vector<Scene> scenes;
+};
+
+BenchOptions parse(int argc, char** argv) {
+    BenchOptions o;
+    for (int i = 1; i < argc; ++i) {
+        const std::string a = argv[i];
+        const auto value = [&]() -> std::string {
+            if (i + 1 >= argc) throw Error("option " + a + " needs a value");
+            return argv[++i];
+        };
+        if (a == "--model")
+            o.model = value();
+        else if (a == "--csv")
+            o.csv = value();
+        else if (a == "--batch")
+            o.batch = std::stoi(value());
+        else if (a == "--iterations")
+            o.iterations = std::stoi(value());
+        else if (a == "--warmup")
+            o.warmup = std::stoi(value());
+        else if (a == "--agents")
+            o.agents = std::stoi(value());
+        else if (a == "--seed")
+            o.seed = static_cast<unsigned>(std::stoul(value()));
+        else if (a == "--intra-threads")
+            o.predictor.intra_threads = std::stoi(value());
+        else if (a == "--inter-threads")
+            o.predictor.inter_threads = std::stoi(value());
+        else if (a == "--spin")
+            o.predictor.allow_spinning = true;
+        else
+            throw Error("unknown option " + a + " (see the header of tools/gcf_bench.cpp)");
+    }
+    if (o.model.empty()) throw Error("--model is required");
+    if (o.batch < 1 || o.iterations < 1 || o.warmup < 0 || o.agents < 1) {
+        throw Error("--batch, --iterations and --agents must be >= 1, --warmup >= 0");
+    }
+    o.predictor.max_batch = std::max(o.predictor.max_batch, o.batch);  // one Run per call
+    return o;
+}
+
+// Walkers on straight lines with noise, `agents` per group, as many groups as scenes need.
+SceneSet synthetic(const SceneSpec& spec, int batch, int agents, unsigned seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> pos(-15, 15), vel(-1.5, 1.5), noise(-0.03, 0.03);
+    SceneSet set;
+    const int groups = (batch + agents - 1) / agents;
+    for (int g = 0; g < groups; ++g) {
+        std::vector<Point> rows;
+        for (int a = 0; a < agents; ++a) {
+            const Point p{pos(rng), pos(rng)}, v{vel(rng), vel(rng)};
+            for (int s = 0; s < spec.t_obs; ++s) {
+                rows.push_back(
+                    {p.x + v.x * spec.dt * s + noise(rng), p.y + v.y * spec.dt * s + noise(rng)});
+            }
+        }
+        set.groups.push_back(std::move(rows));
+    }
+    return set;
+}
+
+// The busiest grid steps of a track file, until `batch` scenes (repeated if the file is small).
+SceneSet from_csv(const SceneSpec& spec, const std::string& path, int batch) {
+    const GridTracks grid = resample(read_tracks_csv(path), spec.dt);
+    std::vector<StepScenes> steps;
+    const StepRange range = scene_steps(grid, spec);
+    for (std::int64_t s = range.first; s <= range.last; ++s) {
+        StepScenes at = scenes_at(grid, spec, s);
+        if (!at.segments.empty()) steps.push_back(std::move(at));
+    }
+    if (steps.empty()) throw Error("no agent has a full history", path);
+    std::stable_sort(steps.begin(), steps.end(), [](const StepScenes& a, const StepScenes& b) {
+        return a.segments.size() > b.segments.size();
+    });
+    SceneSet set;
+    int total = 0;
+    for (std::size_t i = 0; total < batch; i = (i + 1) % steps.size()) {
+        set.groups.push_back(steps[i].windows);
+        total += static_cast<int>(steps[i].segments.size());
+    }
+    return set;
+}
+
+void link_scenes(SceneSet& set, const SceneSpec& spec, int batch) {
+    const std::size_t t_obs = static_cast<std::size_t>(spec.t_obs);
+    for (const auto& rows : set.groups) {
+        const std::size_t n = rows.size() / t_obs;
+        for (std::size_t i = 0; i < n && set.scenes.size() < std::size_t(batch); ++i) {
+            set.scenes.push_back(
+                {rows.data() + i * t_obs, t_obs, rows.data(), n, std::ptrdiff_t(i)});
+        }
+    }
+}
+
+std::string percentiles_json(std::vector<double> ms) {
+    std::sort(ms.begin(), ms.end());
+    const auto at = [&](double q) {
+        return ms[std::min(ms.size() - 1,
+                           static_cast<std::size_t>(q * static_cast<double>(ms.size())))];
+    };
+    double mean = 0;
+    for (const double v : ms) mean += v / static_cast<double>(ms.size());
+    char buf[256];
+    std::snprintf(buf, sizeof buf,
+                  "{\"p50\": %.4f, \"p90\": %.4f, \"p99\": %.4f, \"mean\": %.4f, \"min\": %.4f, "
+                  "\"max\": %.4f}",
+                  at(0.50), at(0.90), at(0.99), mean, ms.front(), ms.back());
+    return buf;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    try {
+        const BenchOptions o = parse(argc, argv);
+        const Predictor predictor(o.model, o.predictor);
+        const SceneSpec& spec = predictor.spec();
+        SceneSet set = o.csv.empty() ? synthetic(spec, o.batch, o.agents, o.seed)
+                                     : from_csv(spec, o.csv, o.batch);
+        link_scenes(set, spec, o.batch);
+        std::vector<Prediction> out(set.scenes.size());
+        std::vector<double> total_ms, run_ms, prepare_ms, finish_ms;
+        for (int i = 0; i < o.warmup + o.iterations; ++i) {
+            CallTimings t;
+            const auto start = std::chrono::steady_clock::now();
+            predictor.predict(set.scenes.data(), set.scenes.size(), out.data(), 0, &t);
+            const double ms =
+                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                    .count();
+            if (i < o.warmup) continue;
+            total_ms.push_back(ms);
+            run_ms.push_back(t.run_s * 1e3);
+            prepare_ms.push_back(t.prepare_s * 1e3);
+            finish_ms.push_back(t.finish_s * 1e3);
+        }
+        double sum_ms = 0;
+        for (const double v : total_ms) sum_ms += v;
+        std::printf(
+            "{\n  \"model\": \"%s\",\n  \"source\": \"%s\",\n  \"batch\": %d,\n  \"iterations\": "
+            "%d,\n"
+            "  \"warmup\": %d,\n  \"intra_threads\": %d,\n  \"inter_threads\": %d,\n"
+            "  \"allow_spinning\": %s,\n  \"predict_ms\": %s,\n  \"run_ms\": %s,\n"
+            "  \"prepare_ms\": %s,\n  \"finish_ms\": %s,\n  \"scenes_per_s\": %.1f\n}\n",
+            o.model.c_str(), o.csv.empty() ? "synthetic" : o.csv.c_str(), o.batch, o.iterations,
+            o.warmup, o.predictor.intra_threads, o.predictor.inter_threads,
+            o.predictor.allow_spinning ? "true" : "false", percentiles_json(total_ms).c_str(),
+            percentiles_json(run_ms).c_str(), percentiles_json(prepare_ms).c_str(),
+            percentiles_json(finish_ms).c_str(), 1e3 * o.batch * o.iterations / sum_ms);
+        return 0;
+    } catch (const std::exception& err) {
+        std::cerr << "gcf_bench: error: " << err.what() << "\n";
+        return 2;
+    }
+}

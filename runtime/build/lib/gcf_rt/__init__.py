@@ -1,0 +1,20 @@
+"""gcf-rt: the lean GContextFormer runtime (numpy + onnxruntime, no torch).
+
+It also owns the scene contract that training and export reuse: `SceneSpec`, track loading and
+resampling, scene building and the reversible `TargetFrame`.
+"""
+from gcf_rt.errors import GcfError
+from gcf_rt.normalize import TargetFrame
+from gcf_rt.online import OnlinePredictor
+from gcf_rt.predictor import Prediction, Predictor, TrackPrediction
+from gcf_rt.scene import NormalizedScenes, Scenes, build_scenes, normalize
+from gcf_rt.spec import SceneSpec
+from gcf_rt.tracks import (ColumnMap, GridTracks, TrackTable, read_tracks_csv, resample,
+                           table_from_arrays)
+
+__version__ = "0.1.0"
+
+__all__ = ["ColumnMap", "GcfError", "GridTracks", "NormalizedScenes", "OnlinePredictor",
+           "Prediction", "Predictor", "SceneSpec", "Scenes", "TargetFrame", "TrackPrediction",
+           "TrackTable", "build_scenes", "normalize", "read_tracks_csv", "resample",
+           "table_from_arrays", "__version__"]

@@ -1,0 +1,179 @@
+"""Scene building: windows, neighbour selection, padding and mask (paper sections 2.1.1, 2.1.4).
+
+All arrays here are world-frame float64; `NormalizedScenes` is what a model consumes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcf_rt.normalize import TargetFrame
+from gcf_rt.spec import SceneSpec
+from gcf_rt.tracks import GridTracks
+
+
+@dataclass(frozen=True)
+class Scenes:
+    """A batch of B scenes, world frame, metres.
+
+    ``target_obs`` [B, T_obs, 2]; ``neighbor_obs`` [B, N_max, T_obs, 2] with zeros in padded slots;
+    ``neighbor_mask`` [B, N_max], true for a real neighbour; ``target_future`` [B, T_pred, 2] or
+    None; ``agent`` [B] and ``neighbor_agent`` [B, N_max] (-1 when padded) index ``agent_names``;
+    ``step`` [B] is the grid step of the last observation (t0 = step * dt); ``n_dropped`` [B]
+    counts neighbours inside the radius that did not fit in N_max.
+    """
+
+    target_obs: np.ndarray
+    neighbor_obs: np.ndarray
+    neighbor_mask: np.ndarray
+    target_future: np.ndarray | None
+    agent: np.ndarray
+    neighbor_agent: np.ndarray
+    step: np.ndarray
+    n_dropped: np.ndarray
+    agent_names: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.target_obs.shape[0])
+
+    def take(self, index: np.ndarray | slice) -> Scenes:
+        fut = None if self.target_future is None else self.target_future[index]
+        return Scenes(self.target_obs[index], self.neighbor_obs[index], self.neighbor_mask[index],
+                      fut, self.agent[index], self.neighbor_agent[index], self.step[index],
+                      self.n_dropped[index], self.agent_names)
+
+    @staticmethod
+    def concat(parts: list[Scenes], spec: SceneSpec, agent_names: np.ndarray) -> Scenes:
+        if not parts:
+            return empty_scenes(spec, agent_names)
+        fut = None if parts[0].target_future is None else np.concatenate(
+            [p.target_future for p in parts])
+        cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+        return Scenes(cat("target_obs"), cat("neighbor_obs"), cat("neighbor_mask"), fut,
+                      cat("agent"), cat("neighbor_agent"), cat("step"), cat("n_dropped"),
+                      agent_names)
+
+
+@dataclass(frozen=True)
+class NormalizedScenes:
+    """Model inputs in the target frame (float32), with the frame that undoes them."""
+
+    target_obs: np.ndarray
+    neighbor_obs: np.ndarray
+    neighbor_mask: np.ndarray
+    target_future: np.ndarray | None
+    frame: TargetFrame
+
+
+def empty_scenes(spec: SceneSpec, agent_names: np.ndarray, with_future: bool = False) -> Scenes:
+    z = np.zeros
+    return Scenes(z((0, spec.t_obs, 2)), z((0, spec.n_max, spec.t_obs, 2)),
+                  z((0, spec.n_max), bool), z((0, spec.t_pred, 2)) if with_future else None,
+                  z(0, np.int64), z((0, spec.n_max), np.int64), z(0, np.int64), z(0, np.int64),
+                  agent_names)
+
+
+def mean_distance(target_obs: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    """Eq. (2): mean Euclidean distance over the observation window, [T, T_obs, 2] x [C, T_obs, 2]
+    -> [T, C], computed in the world frame before normalisation."""
+    diff = candidates[None, :, :, :] - target_obs[:, None, :, :]
+    return np.sqrt((diff ** 2).sum(-1)).mean(-1)
+
+
+def select_neighbors(target_obs: np.ndarray, candidates: np.ndarray, self_index: np.ndarray,
+                     spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Pick each target's neighbours among ``candidates`` (eq. 2 and section 2.1.4).
+
+    A candidate qualifies when its mean distance is below ``spec.radius``; qualifying ones are
+    taken nearest first (ties by candidate index), up to ``spec.neighbor_slots``. ``self_index`` [T]
+    is each target's own row in ``candidates`` (or -1), never its own neighbour. Returns the
+    chosen candidate indices [T, slots] (-1 pads) and the count dropped by the cap [T].
+    """
+    n_targets, slots = target_obs.shape[0], spec.neighbor_slots
+    chosen = np.full((n_targets, slots), -1, dtype=np.int64)
+    if candidates.shape[0] == 0 or n_targets == 0:
+        return chosen, np.zeros(n_targets, dtype=np.int64)
+    dist = mean_distance(target_obs, candidates)
+    rows = np.arange(n_targets)
+    own = self_index >= 0
+    dist[rows[own], self_index[own]] = np.inf
+    inside = dist < spec.radius
+    order = np.argsort(np.where(inside, dist, np.inf), axis=1, kind="stable")[:, :slots]
+    n_inside = inside.sum(1)
+    take = np.arange(order.shape[1])[None, :] < np.minimum(n_inside, slots)[:, None]
+    chosen[:, :order.shape[1]] = np.where(take, order, -1)
+    return chosen, np.maximum(n_inside - slots, 0)
+
+
+def assemble(target_obs: np.ndarray, candidates: np.ndarray, chosen: np.ndarray,
+             spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Padded neighbour tensor [T, N_max, T_obs, 2] and mask [T, N_max] from chosen indices.
+
+    With ``spec.target_as_neighbor`` the target's own history fills slot 0.
+    """
+    n_targets = target_obs.shape[0]
+    neighbors = np.zeros((n_targets, spec.n_max, spec.t_obs, 2))
+    mask = np.zeros((n_targets, spec.n_max), dtype=bool)
+    first = 1 if spec.target_as_neighbor else 0
+    if spec.target_as_neighbor:
+        neighbors[:, 0] = target_obs
+        mask[:, 0] = True
+    valid = chosen >= 0
+    if candidates.shape[0]:
+        neighbors[:, first:][valid] = candidates[chosen[valid]]
+    mask[:, first:] = valid
+    return neighbors, mask
+
+
+def build_scenes(tracks: GridTracks, spec: SceneSpec, *, steps: np.ndarray | None = None,
+                 require_future: bool = False) -> Scenes:
+    """Every scene of ``tracks``: one per agent with ``T_obs`` observed steps ending at a step.
+
+    ``steps`` restricts the last-observation steps (for example to a single time); by default all
+    steps are used. With ``require_future``, only targets observed over the next ``T_pred`` steps
+    too are kept, and their ``target_future`` is returned. Candidate neighbours are the agents
+    present over the whole observation window, so that training sees exactly what a runtime can.
+    """
+    need_after = spec.t_pred if require_future else 0
+    first_end = tracks.start + spec.t_obs - 1
+    last_end = tracks.end - need_after
+    has = last_end >= first_end
+    if steps is None:
+        lo, hi = (first_end[has].min(), last_end[has].max()) if has.any() else (0, -1)
+        steps = np.arange(lo, hi + 1)
+    parts = []
+    for step in np.asarray(steps, dtype=np.int64):
+        obs_first = step - spec.t_obs + 1
+        candidates = np.flatnonzero((tracks.start <= obs_first) & (tracks.end >= step))
+        targets = np.flatnonzero((tracks.start <= obs_first) & (tracks.end >= step + need_after))
+        if targets.size == 0:
+            continue
+        cand_obs = tracks.window(candidates, obs_first, spec.t_obs)
+        target_rows = np.searchsorted(candidates, targets)
+        target_obs = cand_obs[target_rows]
+        chosen, dropped = select_neighbors(target_obs, cand_obs, target_rows, spec)
+        neighbors, mask = assemble(target_obs, cand_obs, chosen, spec)
+        future = tracks.window(targets, step + 1, spec.t_pred) if require_future else None
+        neighbor_agent = np.full((targets.size, spec.n_max), -1, dtype=np.int64)
+        first = 1 if spec.target_as_neighbor else 0
+        if spec.target_as_neighbor:
+            neighbor_agent[:, 0] = tracks.agent[targets]
+        neighbor_agent[:, first:] = np.where(chosen >= 0,
+                                             tracks.agent[candidates][np.maximum(chosen, 0)], -1)
+        parts.append(Scenes(target_obs, neighbors, mask, future, tracks.agent[targets],
+                            neighbor_agent, np.full(targets.size, step, dtype=np.int64), dropped,
+                            tracks.agent_names))
+    if not parts:
+        return empty_scenes(spec, tracks.agent_names, require_future)
+    return Scenes.concat(parts, spec, tracks.agent_names)
+
+
+def normalize(scenes: Scenes) -> NormalizedScenes:
+    """Move every scene into its target frame; padded neighbour slots stay exactly zero."""
+    frame = TargetFrame.fit(scenes.target_obs)
+    neighbors = frame.forward(scenes.neighbor_obs) * scenes.neighbor_mask[..., None, None]
+    future = None if scenes.target_future is None else frame.forward(scenes.target_future)
+    f32 = lambda a: None if a is None else a.astype(np.float32)  # noqa: E731
+    return NormalizedScenes(f32(frame.forward(scenes.target_obs)), f32(neighbors),
+                            scenes.neighbor_mask.copy(), f32(future), frame)

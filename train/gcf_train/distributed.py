@@ -1,0 +1,123 @@
+"""Multi-process training on torch.distributed (DistributedDataParallel), launched by torchrun.
+
+A single process is a world of size 1: every helper here is then a no-op, so the single-process
+path and its results are exactly those of plain training.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+
+BACKENDS = ("auto", "gloo", "nccl")
+
+
+@dataclass(frozen=True)
+class World:
+    rank: int = 0
+    size: int = 1
+    local_size: int = 1
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+    @property
+    def distributed(self) -> bool:
+        return self.size > 1
+
+
+def init_world(backend: str = "auto") -> World:
+    """Join the process group torchrun describes in the environment (or stay single)."""
+    size = int(os.environ.get("WORLD_SIZE", "1"))
+    if size == 1:
+        return World()
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r} is not one of {BACKENDS}")
+    if backend == "auto":  # nccl needs a GPU per rank; gloo runs anywhere
+        backend = "nccl" if torch.cuda.is_available() else "gloo"
+    if not dist.is_initialized():
+        dist.init_process_group(backend=backend)
+    return World(dist.get_rank(), dist.get_world_size(),
+                 int(os.environ.get("LOCAL_WORLD_SIZE", str(size))))
+
+
+def close_world(world: World) -> None:
+    if world.distributed and dist.is_initialized():
+        dist.destroy_process_group()
+
+
+def barrier(world: World) -> None:
+    if world.distributed:
+        dist.barrier()
+
+
+def broadcast_modes(world: World, modes: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
+    """Rank 0's motion modes on every rank (k-means runs once, on rank 0)."""
+    if not world.distributed:
+        return modes
+    tensor = torch.from_numpy(modes) if world.is_main else torch.empty(shape, dtype=torch.float32)
+    dist.broadcast(tensor, src=0)
+    return tensor.numpy()
+
+
+def all_reduce_sum(world: World, values: list[float]) -> list[float]:
+    """Element-wise sum over ranks (validation sums and counts, training loss sums)."""
+    if not world.distributed:
+        return values
+    tensor = torch.tensor(values, dtype=torch.float64)
+    dist.all_reduce(tensor, op=dist.ReduceOp.SUM)
+    return tensor.tolist()
+
+
+def replica_divergence(world: World, model: nn.Module) -> float:
+    """Max abs difference of any parameter between this rank and rank 0 (0 when in sync)."""
+    if not world.distributed:
+        return 0.0
+    flat = torch.cat([p.detach().reshape(-1) for p in model.parameters()])
+    reference = flat.clone()
+    dist.broadcast(reference, src=0)
+    diff = torch.tensor([float((flat - reference).abs().max())], dtype=torch.float64)
+    dist.all_reduce(diff, op=dist.ReduceOp.MAX)
+    return float(diff)
+
+
+def wrap(world: World, model: nn.Module) -> nn.Module:
+    if not world.distributed:
+        return model
+    return nn.parallel.DistributedDataParallel(model)
+
+
+def shard(world: World, index: np.ndarray) -> np.ndarray:
+    """This rank's part of a global batch: every size-th element from its rank."""
+    return index[world.rank::world.size]
+
+
+class EpochSampler:
+    """Global batches from a permutation seeded by (seed, epoch), the same on every rank.
+
+    Each rank trains on `shard` of each global batch, so that the global batch, and with it the
+    averaged gradient, is that of a single process; resuming at any epoch with any world size
+    draws what an uninterrupted run would.
+    """
+
+    def __init__(self, n: int, batch_size: int, seed: int, world: World) -> None:
+        if batch_size < world.size:
+            raise ValueError(f"batch size {batch_size} is smaller than the world size "
+                             f"{world.size}")
+        self.n, self.batch_size, self.seed, self.world = n, batch_size, seed, world
+        self.rng = np.random.default_rng([seed, 0])
+
+    def set_epoch(self, epoch: int) -> None:
+        self.rng = np.random.default_rng([self.seed, epoch])
+
+    def __iter__(self):
+        order = self.rng.permutation(self.n)
+        for lo in range(0, self.n, self.batch_size):
+            batch = order[lo:lo + self.batch_size]
+            if len(batch) >= self.world.size:  # a remainder smaller than the world is dropped
+                yield batch
