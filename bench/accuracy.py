@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 PER_RUN = RESULTS / "accuracy"
@@ -78,7 +80,60 @@ def summarize() -> Path:
     out = RESULTS / f"accuracy-{dt.date.today().isoformat()}.json"
     out.write_text(json.dumps({"runs": runs}, indent=1) + "\n")
     print(f"{out}: {len(runs)} runs")
+    if runs:
+        print(table(runs))
+        plot_curves(runs)
     return out
+
+
+def table(runs: list[dict]) -> str:
+    """Markdown table of test minADE/minFDE per data and variant (mean +- std over seeds)."""
+    cells: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    for r in runs:
+        metrics = r["test"][r["variant"]]
+        cells.setdefault((r["data"], r["variant"]), []).append((metrics["minADE"],
+                                                                 metrics["minFDE"]))
+        cells.setdefault((r["data"], "cv"), [(r["test"]["cv"]["minADE"],
+                                              r["test"]["cv"]["minFDE"])])
+    datas = sorted({d for d, _ in cells}, key=lambda d: (d == "synth", d))
+    lines = ["| variant | " + " | ".join(datas) + " |", "|---" * (len(datas) + 1) + "|"]
+    for variant in VARIANTS + ("cv",):
+        row = []
+        for data in datas:
+            values = np.array(cells.get((data, variant), []))
+            if not len(values):
+                row.append("")
+            elif len(values) == 1:
+                row.append(f"{values[0, 0]:.3f}/{values[0, 1]:.3f}")
+            else:
+                mean, std = values.mean(0), values.std(0, ddof=1)
+                row.append(f"{mean[0]:.3f}±{std[0]:.3f}/{mean[1]:.3f}±{std[1]:.3f}")
+        lines.append(f"| {variant} | " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def plot_curves(runs: list[dict]) -> list[Path]:
+    """Validation minFDE per epoch, one panel per data set, one line per variant and seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for data in sorted({r["data"] for r in runs}):
+        fig, ax = plt.subplots(figsize=(5, 3.2))
+        for r in (r for r in runs if r["data"] == data):
+            curve = r["val_curve"]
+            ax.plot([c["epoch"] for c in curve], [c["minFDE"] for c in curve],
+                    label=f"{r['variant']} s{r['seed']}", color=f"C{VARIANTS.index(r['variant'])}")
+        ax.set(title=f"{data}: validation minFDE@20", xlabel="epoch", ylabel="m")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = RESULTS / f"accuracy-val-{data}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written
 
 
 def main() -> None:

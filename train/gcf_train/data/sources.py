@@ -5,6 +5,7 @@ different recordings never meet. Built splits are cached as arrays (see `cache`)
 """
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import Callable
 
@@ -28,7 +29,11 @@ def recordings(config: DataConfig, split: str) -> tuple[list[str], Callable[[str
 
         seeds = {"train": config.train_seeds, "val": config.val_seeds,
                  "test": config.test_seeds}[split]
-        return [f"synth:{config.scenario}:{seed}:{config.duration_s}" for seed in seeds], \
+        # The simulator's own source is part of the name, so that a changed generator can never
+        # be served from a cache built by an older one.
+        version = hashlib.sha256(Path(synth.__file__).read_bytes()).hexdigest()[:12]
+        return [f"synth:{config.scenario}:{seed}:{config.duration_s}:{version}"
+                for seed in seeds], \
             lambda name: synth.simulate(config.scenario, int(name.split(":")[2]),
                                         config.duration_s)
     files = {"train": config.train_files, "val": config.val_files,

@@ -3,52 +3,67 @@
 The future of a vehicle here is genuinely multimodal: it may keep its lane, change lanes, take the
 off-ramp (diverge) or merge in from the on-ramp. Only numpy; deterministic per seed.
 
-Road (metres; x along the direction of travel, y to the left, so the ramp side is -y)
-    Mainline lanes 0 (left), 1, 2 (right), 3.5 m wide, centred at y = -1.75, -5.25, -8.75, from
-    x = 0 to ``ROAD_END`` = 500 m. Lane 3 is the ramp lane: a straight auxiliary lane right of
-    lane 2 (y = -12.25) on ``[aux_start, aux_end]``; upstream of it the on-ramp and downstream the
-    off-ramp bend away to the right along the same arc (heading eased from 0 to 0.5 rad over
-    120 m), both 170 m long. Distances along lane 3 (``s``) are arc lengths, so the on-ramp spans
-    s = 0 .. aux_start and the off-ramp s = aux_end .. ROAD_END.
+Road (metres; x along the direction of travel, y to the left, so the ramps lie towards -y)
+    Mainline lanes 0 (left), 1, 2 (right), 3.5 m wide, centred at y = -1.75, -5.25, -8.75. Lane 3
+    is the ramp lane: beside lane 2 (y = -12.25) it is a straight acceleration lane
+    (``merge_start .. merge_end``) or deceleration lane (``diverge_start .. diverge_end``); the
+    on-ramp joins the first and the off-ramp leaves the second along one arc, its heading eased
+    from 0 to 0.5 rad (29 deg) over 120 m, then straight. Positions along every lane are arc
+    lengths ``s``; on the mainline x = s.
 
-    ``diverge``  off-ramp only: deceleration lane 220-330 m, then the ramp.
-    ``merge``    on-ramp only: the ramp joins at 170 m, the acceleration lane ends at 320 m.
-    ``mixed``    both, sharing one auxiliary lane 170-330 m (a weaving section): on-ramp vehicles
-                 always merge, exits are drawn for mainline vehicles only.
+    ``diverge``  road 0-500 m; deceleration lane 180-330 m, then the off-ramp.
+    ``merge``    road 0-500 m; the on-ramp joins at 170 m, its acceleration lane ends at 320 m.
+    ``mixed``    road 0-550 m; an on-ramp upstream (acceleration lane 120-250 m) and an off-ramp
+                 downstream (deceleration lane 320-420 m). On-ramp vehicles always merge; exits
+                 are drawn for mainline vehicles only.
 
-Traffic
-    Poisson arrivals per source: 1400 / 1500 / 1200 veh/h on lanes 0 / 1 / 2 and 700 veh/h on the
-    on-ramp; an arrival waits off-camera until its entry has room. 60 s of warm-up run before
-    t = 0 so the road is already full when recording starts.
+    The camera sees x >= 0 and y >= -45 m: vehicles enter 150 m upstream of it (so entering is
+    never seen) and leave at the end of the road or of the ramp's view. 60 s of warm-up run
+    before t = 0, so the road is already busy when recording starts.
 
-    Cars: length 4.2-5.0 m, desired speed N(19.5, 1.5) m/s (the 70 km/h limit is 19.4 m/s),
-    acceleration 1.2-2.0 m/s^2, comfortable deceleration 1.8-2.5 m/s^2, time headway 1.0-1.6 s,
-    standstill gap 1.5-2.5 m, lane-change duration 3-4 s. Trucks (2 / 10 / 22 % of lanes 0 / 1 / 2,
-    8 % of the on-ramp): 10-14 m, N(16, 1) m/s, 0.6-0.9 m/s^2, 1.5 m/s^2, 1.6-2.2 s, 4-5 s.
-    On ramp lanes everybody drives at a ramp speed of 11.5-14 m/s (~45 km/h).
+Traffic (per-driver values drawn uniformly in the ranges given)
+    Poisson arrivals: 1400 / 1500 / 1200 veh/h on lanes 0 / 1 / 2 and 650 veh/h on the on-ramp
+    (500 veh/h in ``mixed``, where lane 2 also carries the exiters). An arrival waits until it
+    can enter at no less than the speed of the vehicle ahead with IDM braking at most 0.5 m/s^2
+    (closer entries would start braking waves). Mean speeds come out at ~15 m/s in ``diverge``
+    and 11-12 m/s with stop-and-go near the on-ramp in the others; about 700-800 vehicles pass
+    in 600 s, as the three lanes are near capacity and more demand would only queue off-camera.
+
+    Cars: length 4.2-5.0 m, desired speed N(19.5, 1.5) m/s (the limit, 70 km/h, is 19.4 m/s),
+    acceleration 1.2-2.0 m/s^2, comfortable deceleration 1.8-2.5 m/s^2, time headway 0.9-1.4 s,
+    standstill gap 1.5-2.5 m, lane-change duration 3-4 s. Trucks (1 / 6 / 16 % of lanes 0 / 1 / 2,
+    6 % of the on-ramp): 10-14 m, N(16, 1) m/s, 0.6-0.9 m/s^2, 1.5 m/s^2, 1.4-2.0 s, 4-5 s.
+    On the on-ramp and, for exiters, in the deceleration lane and on the off-ramp, desired speed
+    is a ramp speed of 11.5-14 m/s (~45 km/h).
 
     Longitudinal: IDM (exponent 4), acceleration clipped to [-9, a] m/s^2; above the desired
-    speed the free-road term brakes at no more than the comfortable deceleration, so a vehicle
-    entering the deceleration lane slows down smoothly. A vehicle changing lanes follows the
-    stricter of its leaders in both lanes and is a leader in both lanes. A merging vehicle brakes
-    for the end of the acceleration lane only once stopping there needs more than its comfortable
-    deceleration (kinematic braking, so it never runs past the end).
+    speed the free-road term brakes no harder than comfortable, so exiters slow down smoothly.
+    A vehicle changing lanes follows the stricter of its leaders in both lanes and is a leader in
+    both. Mergers brake kinematically for the end of the acceleration lane once stopping there
+    needs more than their comfortable deceleration. Gap seeking: a merger falls in behind the
+    lane-2 vehicle ahead of it, an exiter near the gore behind the vehicle ahead in the lane it
+    needs (both braking at most comfortably), and lane-2 drivers with politeness > 0.2 brake up
+    to 1 m/s^2 to let a merger ahead of them in.
 
-    Lateral: MOBIL with politeness 0-0.5 and threshold 0.1-0.3 m/s^2, a 0.1 m/s^2 keep-right
-    bias, safety limit 4 m/s^2 for the new follower (up to 6 m/s^2 for a merger at the end of
-    its lane) and at least 2 m of bumper gap front and back. The lateral motion follows a
-    minimum-jerk profile over the driver's lane-change duration; 3 s must pass before the next.
-    Route: 5 / 25 / 35 % of the vehicles entering on lanes 0 / 1 / 2 intend to take the off-ramp;
-    they get a right bias (0.6 m/s^2, growing to 3.6 m/s^2 as the deceleration lane runs out)
-    and never move left, and they give up the exit if they cannot reach lane 3 before the gore.
-    Mergers get a left bias of 1 m/s^2 growing to 4 m/s^2 along the acceleration lane; mainline
-    vehicles in lane 2 near an on-ramp get a 0.3 m/s^2 courtesy bias to move left. Lane changes
-    into or out of lane 3 must finish on the straight auxiliary lane.
+    Lateral: MOBIL with politeness 0-0.5, threshold 0.4-1.0 m/s^2 and a 0.1 m/s^2 keep-right
+    bias; the new follower may be made to brake at most 4 m/s^2 (up to 6 m/s^2 as a merger or
+    exiter runs out of road) and at least 1 m of bumper gap must remain front and back. The
+    lateral motion follows a minimum-jerk profile over the driver's lane-change duration; 3 s
+    (exiters 1 s) pass before the next one. Two changes onto one lane within 40 m in one step
+    are never both accepted.
+
+    Routes: 5 / 30 / 35 % of the vehicles entering on lanes 0 / 1 / 2 intend to take the
+    off-ramp. Within 150 m of the gore per lane change still needed they get a right bias of
+    0.6 m/s^2 growing to 3.6 m/s^2, and they never move left; an exiter that can no longer
+    reach lane 3 by 30 m past the gore drives on. Mergers get a left bias of 1 m/s^2 growing to
+    4 m/s^2 along the acceleration lane, and lane-2 drivers a 0.3 m/s^2 courtesy bias to move
+    left from 100 m before the on-ramp joins until its lane ends. Changes to or from lane 3
+    must end beside the mainline (onto the off-ramp: by 30 m past the gore).
 
 Output
     Recorded at ``sample_hz`` (default 10 Hz) for t in [0, duration_s); the internal step is
     0.1 s (or one sample period if that is finer). Positions are vehicle centres with N(0, 5 cm)
-    detection noise per coordinate. Agent ids count vehicles in order of first appearance.
+    detection noise per coordinate. Agent ids number vehicles in order of first appearance.
 """
 from __future__ import annotations
 
@@ -64,6 +79,7 @@ SCENARIOS = ("diverge", "merge", "mixed")
 LANE_WIDTH = 3.5
 RAMP = 3  # index of the ramp lane, right of mainline lanes 0..2
 ENTRY_M = 150.0  # vehicles enter this far upstream of the view, so entering is never seen
+VIEW_DEPTH_M = 45.0  # the view covers x >= 0 and y >= -VIEW_DEPTH_M
 WARMUP_S = 60.0
 SIM_HZ = 10.0
 NOISE_M = 0.05
@@ -74,8 +90,8 @@ TURN_M = 120.0
 _ARC_STEP = 0.5
 _ARC_LENGTH = 400.0
 
-# Arrivals (veh/h) and shares, indexed by source: lanes 0, 1, 2, on-ramp.
-FLOW_VEH_H = (1400.0, 1500.0, 1200.0, 650.0)
+# Mainline arrivals (veh/h) on lanes 0, 1, 2; shares by source: lanes 0, 1, 2, on-ramp.
+MAINLINE_VEH_H = (1400.0, 1500.0, 1200.0)
 TRUCK_SHARE = (0.01, 0.06, 0.16, 0.06)
 EXIT_SHARE = (0.05, 0.30, 0.35, 0.0)
 
@@ -84,21 +100,21 @@ MAX_BRAKE = 9.0       # m/s^2, physical limit of any manoeuvre
 SAFE_BRAKE = 4.0      # m/s^2 a lane change may impose on the new follower
 URGENT_BRAKE = 6.0    # ... when a merger or exiter is running out of road
 MIN_GAP = 1.0         # m, bumper gap needed front and back to change lanes (< any gap0)
-KEEP_RIGHT = 0.1      # m/s^2
+KEEP_RIGHT = 0.1      # lane-change biases in m/s^2 (see the module docstring)
 EXIT_BIAS = 0.6
 MERGE_BIAS = 1.0
 URGENCY_BIAS = 3.0
 COURTESY_BIAS = 0.3
-COURTESY_AHEAD_M = 100.0  # courtesy starts this far upstream of the on-ramp nose
+COURTESY_AHEAD_M = 100.0  # courtesy starts this far upstream of the acceleration lane
 EXIT_PLAN_M = 150.0   # exit urgency builds over this distance per lane change still needed
 YIELD_POLITENESS = 0.2  # drivers at least this polite yield to mergers
 YIELD_BRAKE = 1.0     # m/s^2, the most a yielding driver brakes for a merger
 COOLDOWN_S = 3.0
 EXIT_COOLDOWN_S = 1.0  # ... for a driver heading for the exit
 GORE_SLACK_M = 30.0   # a change onto the off-ramp may end this far past the gore
-CONFLICT_M = 40.0     # one lane change per lane pair and this stretch, per step
+CONFLICT_M = 40.0     # of changes sharing a lane this close in one step only one starts
 
-_KEY = 10_000.0  # lane stride of the (lane, s) sort key; exceeds any s
+_KEY = 10_000.0  # lane stride of the (lane, s) sort key; far wider than the range of s
 
 
 @dataclass(frozen=True)
@@ -107,7 +123,8 @@ class Layout:
 
     The on-ramp joins the acceleration lane ``merge_start .. merge_end``; the deceleration lane
     ``diverge_start .. diverge_end`` leads onto the off-ramp. A layout without one gives it zero
-    length at the road's start or end, where no vehicle can use it.
+    length at the road's start or end, where no vehicle can use it. ``ramp_veh_h`` is the
+    on-ramp's demand.
     """
 
     merge_start: float
@@ -115,6 +132,7 @@ class Layout:
     diverge_start: float
     diverge_end: float
     road_end: float
+    ramp_veh_h: float
 
     @property
     def on_ramp(self) -> bool:
@@ -126,9 +144,13 @@ class Layout:
 
 
 LAYOUTS = {
-    "diverge": Layout(0.0, 0.0, 180.0, 330.0, 500.0),
-    "merge": Layout(170.0, 320.0, 500.0, 500.0, 500.0),
-    "mixed": Layout(120.0, 250.0, 320.0, 420.0, 550.0),
+    "diverge": Layout(merge_start=0.0, merge_end=0.0, diverge_start=180.0, diverge_end=330.0,
+                      road_end=500.0, ramp_veh_h=0.0),
+    "merge": Layout(merge_start=170.0, merge_end=320.0, diverge_start=500.0, diverge_end=500.0,
+                    road_end=500.0, ramp_veh_h=650.0),
+    # Lane 2 also carries the exiters here, so it has fewer gaps for mergers.
+    "mixed": Layout(merge_start=120.0, merge_end=250.0, diverge_start=320.0, diverge_end=420.0,
+                    road_end=550.0, ramp_veh_h=500.0),
 }
 
 
@@ -241,7 +263,7 @@ def simulate(scenario: str, seed: int, duration_s: float = 600.0, *,
         cars = _spawn(cars, fleet, layout, queues, heads, t)
         if sub == 0 and sample >= warm_samples and cars.s.size:
             xy = _positions(cars, fleet, layout)
-            seen = xy[:, 0] >= 0.0  # the camera's view starts at x = 0
+            seen = (xy[:, 0] >= 0.0) & (xy[:, 1] >= -VIEW_DEPTH_M)  # the camera's view
             times.append(np.full(int(seen.sum()), (sample - warm_samples) / sample_hz))
             ids.append(cars.idx[seen])
             points.append(xy[seen])
@@ -269,9 +291,7 @@ def write_tracks_csv(table: TrackTable, path: str | Path) -> None:
 def _draw_fleet(rng: np.random.Generator, layout: Layout, t0: float, t1: float) -> Fleet:
     """Poisson arrivals on every source of ``layout`` over [t0, t1), with their drivers."""
     sources, arrivals = [], []
-    for src, flow in enumerate(FLOW_VEH_H):
-        if src == RAMP and not layout.on_ramp:
-            continue
+    for src, flow in enumerate(MAINLINE_VEH_H + (layout.ramp_veh_h,)):
         count = rng.poisson(flow / 3600.0 * (t1 - t0))
         sources.append(np.full(count, src))
         arrivals.append(rng.uniform(t0, t1, count))
@@ -375,6 +395,7 @@ def _advance(cars: Cars, fleet: Fleet, layout: Layout, dt: float) -> Cars:
 
 
 def _drivers(fleet: Fleet, idx: np.ndarray) -> Fleet:
+    """The constants of vehicles ``idx``."""
     return Fleet(*(getattr(fleet, name)[idx] for name in Fleet.__dataclass_fields__))
 
 
@@ -403,6 +424,7 @@ def _follow(cars: Cars, drv: Fleet, f: np.ndarray, lead: np.ndarray,
 
 def _accelerations(cars: Cars, drv: Fleet, index: LaneIndex, v0: np.ndarray,
                    layout: Layout) -> np.ndarray:
+    """Every vehicle's acceleration (m/s^2) before lane changes are decided."""
     everyone = np.arange(cars.s.size)
     acc = _follow(cars, drv, everyone, index.ahead(cars.lane, cars.s), v0)
     # Mid-change a vehicle still has to respect its leader in the lane it is leaving.
