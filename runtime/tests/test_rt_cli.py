@@ -30,33 +30,34 @@ def _assert_csv_matches(rows, prediction, time_unit):
     np.testing.assert_allclose(got[..., 2:], prediction.trajectories, rtol=1e-9, atol=1e-9)
 
 
-def test_cli_csv_matches_predict_tracks(model_path, predictor, sample_csv, sample_table, tmp_path):
+def test_cli_csv_matches_predict_tracks(model_path, predictor, sample_window_csv, sample_window,
+                                        tmp_path):
     out = tmp_path / "out.csv"
-    done = run_cli("predict", sample_csv, "--model", model_path, "--out", out)
+    done = run_cli("predict", sample_window_csv, "--model", model_path, "--out", out)
     assert done.returncode == 0, done.stderr
     assert out.read_text().splitlines()[0] == ",".join(CSV_HEADER)
-    _assert_csv_matches(read_prediction_csv(out), predictor.predict_tracks(sample_table).prediction,
-                        1.0)
+    expected = predictor.predict_tracks(sample_window).prediction
+    _assert_csv_matches(read_prediction_csv(out), expected, 1.0)
     assert len(done.stderr.strip().splitlines()) == 1 and "predicted" in done.stderr
 
 
-def test_cli_rows_are_ordered_by_time_agent_mode_step(model_path, sample_csv, sample_table):
-    done = invoke_cli("predict", sample_csv, "--model", model_path, "--top-k", 2)
+def test_cli_rows_are_ordered_by_time_agent_mode_step(model_path, sample_window_csv, sample_window):
+    done = invoke_cli("predict", sample_window_csv, "--model", model_path, "--top-k", 2)
     assert done.returncode == 0, done.stderr
-    code = {name: i for i, name in enumerate(sample_table.agent_names)}
+    code = {name: i for i, name in enumerate(sample_window.agent_names)}
     keys = [(float(r[1]), code[r[0]], int(r[2]), int(r[4]))
             for r in (line.split(",") for line in done.stdout.splitlines()[1:])]
     assert keys and keys == sorted(keys)
     assert {k[2] for k in keys} == {0, 1}
 
 
-def test_cli_json_output(model_path, predictor, sample_csv, sample_table, tmp_path):
+def test_cli_json_output(model_path, predictor, sample_window_csv, sample_window, tmp_path):
     out = tmp_path / "out.json"
-    at = float(np.median(predictor.predict_tracks(sample_table).prediction.t0))
-    done = invoke_cli("predict", sample_csv, "--model", model_path, "--at", at, "--out", out)
+    at = float(np.median(predictor.predict_tracks(sample_window).prediction.t0))
+    done = invoke_cli("predict", sample_window_csv, "--model", model_path, "--at", at, "--out", out)
     assert done.returncode == 0, done.stderr
     document = json.loads(out.read_text())
-    expected = predictor.predict_tracks(sample_table, at=at).prediction
+    expected = predictor.predict_tracks(sample_window, at=at).prediction
     scenes = document["predictions"]
     assert [s["agent_id"] for s in scenes] == expected.agent_ids.tolist()
     assert all(s["t0"] == pytest.approx(at) for s in scenes)
@@ -81,26 +82,28 @@ def test_info_prints_metadata_and_io(model_path):
     assert lines["mode_indices"].startswith("int64 [")
 
 
-def test_plot_is_written(model_path, sample_csv, tmp_path):
+def test_plot_is_written(model_path, sample_window_csv, tmp_path):
     pytest.importorskip("matplotlib")
     picture = tmp_path / "scene.png"
-    done = invoke_cli("predict", sample_csv, "--model", model_path, "--out", tmp_path / "o.csv",
-                   "--plot", picture)
+    done = invoke_cli("predict", sample_window_csv, "--model", model_path,
+                      "--out", tmp_path / "o.csv", "--plot", picture)
     assert done.returncode == 0, done.stderr
     assert picture.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_plot_without_matplotlib_says_how_to_install(model_path, sample_csv, monkeypatch, tmp_path):
+def test_plot_without_matplotlib_says_how_to_install(model_path, sample_window_csv, monkeypatch,
+                                                     tmp_path):
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # makes `import matplotlib` fail
-    done = invoke_cli("predict", sample_csv, "--model", model_path, "--plot", tmp_path / "p.png")
+    done = invoke_cli("predict", sample_window_csv, "--model", model_path,
+                      "--plot", tmp_path / "p.png")
     assert done.returncode == 2
     assert "pip install 'gcf-rt[plot]'" in done.stderr
 
 
-def _frame_numbered_copy(sample_table, tmp_path):
+def _frame_numbered_copy(sample_window, tmp_path):
     """The sample as a 10 Hz recording with frame numbers, its own column names, an extra column
     and shuffled rows."""
-    rows = table_rows(sample_table)
+    rows = table_rows(sample_window)
     rng = np.random.default_rng(3)
     shuffled = [[str(round(float(t) * 10)), "lane?", a, x, y]
                 for t, a, x, y in (rows[i] for i in rng.permutation(len(rows)))]
@@ -108,8 +111,8 @@ def _frame_numbered_copy(sample_table, tmp_path):
                      shuffled)
 
 
-def test_real_world_columns_and_frame_numbers(model_path, predictor, sample_table, tmp_path):
-    recording = _frame_numbered_copy(sample_table, tmp_path)
+def test_real_world_columns_and_frame_numbers(model_path, predictor, sample_window, tmp_path):
+    recording = _frame_numbered_copy(sample_window, tmp_path)
     seconds = read_tracks_csv(recording, ColumnMap("frame", "track_id", "pos_x", "pos_y"),
                               time_unit=0.1)
     at_s = float(np.median(predictor.predict_tracks(seconds).prediction.t0))
@@ -123,8 +126,8 @@ def test_real_world_columns_and_frame_numbers(model_path, predictor, sample_tabl
     _assert_csv_matches(rows, predictor.predict_tracks(seconds, at=at_frame * 0.1).prediction, 0.1)
 
 
-def test_frame_numbers_read_as_seconds_is_a_clear_error(model_path, sample_table, tmp_path):
-    recording = _frame_numbered_copy(sample_table, tmp_path)
+def test_frame_numbers_read_as_seconds_is_a_clear_error(model_path, sample_window, tmp_path):
+    recording = _frame_numbered_copy(sample_window, tmp_path)
     done = run_cli("predict", recording, "--model", model_path, "--time-col", "frame",
                    "--id-col", "track_id", "--x-col", "pos_x", "--y-col", "pos_y")
     assert done.returncode == 2
@@ -133,13 +136,13 @@ def test_frame_numbers_read_as_seconds_is_a_clear_error(model_path, sample_table
     assert "Traceback" not in done.stderr + done.stdout
 
 
-def test_utm_scale_coordinates_through_the_cli(model_path, sample_table, tmp_path):
+def test_utm_scale_coordinates_through_the_cli(model_path, sample_window, tmp_path):
     rows = [[t, a, repr(float(x) + 5e5), repr(float(y) + 4.5e6)]
-            for t, a, x, y in table_rows(sample_table)]
+            for t, a, x, y in table_rows(sample_window)]
     utm = write_csv(tmp_path / "utm.csv", ["t", "agent_id", "x", "y"], rows)
     base, shifted = (invoke_cli("predict", f, "--model", model_path) for f in
                      (write_csv(tmp_path / "base.csv", ["t", "agent_id", "x", "y"],
-                                table_rows(sample_table)), utm))
+                                table_rows(sample_window)), utm))
     assert base.returncode == shifted.returncode == 0
     a, b = read_prediction_csv(base.stdout), read_prediction_csv(shifted.stdout)
     assert a.keys() == b.keys()
@@ -147,12 +150,14 @@ def test_utm_scale_coordinates_through_the_cli(model_path, sample_table, tmp_pat
     assert worst < 1e-3
 
 
-def test_short_agents_are_counted_on_stderr(model_path, sample_table, tmp_path):
-    rows = table_rows(sample_table) + [["0", "blip", "0", "0"], ["0.1", "blip", "1", "0"]]
+def test_short_agents_are_counted_on_stderr(model_path, predictor, sample_window, tmp_path):
+    rows = table_rows(sample_window) + [["0", "blip", "0", "0"], ["0.1", "blip", "1", "0"]]
     tracks = write_csv(tmp_path / "t.csv", ["t", "agent_id", "x", "y"], rows)
+    skipped = predictor.predict_tracks(read_tracks_csv(tracks)).skipped_agents
+    assert "blip" in skipped
     done = invoke_cli("predict", tracks, "--model", model_path, "--out", tmp_path / "o.csv")
     assert done.returncode == 0, done.stderr
-    assert "blip" in done.stderr and "skipped" in done.stderr
+    assert f"skipped {len(skipped)} agents" in done.stderr
     assert "blip" not in (tmp_path / "o.csv").read_text()
 
 
@@ -180,7 +185,7 @@ def _bad_tracks(tmp_path, case):
     if case == "conflicting-duplicate":
         rows.append([0.1, 1, 5.0, 0.0])
         write_csv(path, GOOD_HEADER, rows)
-        return path, [f"{path}:5:", "field 't'", "two different positions"]
+        return path, [f"{path}:5:", "field 't'", "agent '1' has two different positions"]
     raise AssertionError(case)
 
 

@@ -19,8 +19,8 @@ print("ok")
 """
 
 
-def test_runtime_never_imports_torch_or_sklearn(model_path, sample_csv):
-    done = subprocess.run([sys.executable, "-c", SCRIPT, str(model_path), str(sample_csv)],
+def test_runtime_never_imports_torch_or_sklearn(model_path, sample_window_csv):
+    done = subprocess.run([sys.executable, "-c", SCRIPT, str(model_path), str(sample_window_csv)],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "ok"

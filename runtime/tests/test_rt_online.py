@@ -82,7 +82,7 @@ def test_online_predictions_equal_predict_tracks(predictor, sample_table):
     compared = 0
     for t, ids, xy in _frames(sample_table):
         prediction = online.update(t, ids, xy)
-        if prediction is None or compared >= 5:
+        if prediction is None:
             continue
         step = int(prediction.step[0])
         batch = predictor.predict_tracks(sample_table, at=step * predictor.metadata.dt).prediction
@@ -91,6 +91,8 @@ def test_online_predictions_equal_predict_tracks(predictor, sample_table):
         np.testing.assert_array_equal(prediction.probabilities, batch.probabilities)
         np.testing.assert_array_equal(prediction.mode_indices, batch.mode_indices)
         compared += 1
+        if compared == 5:
+            break
     assert compared == 5
 
 

@@ -33,9 +33,9 @@ def test_default_model_is_the_shipped_one():
     assert predictor.metadata == read_metadata(predictor.model_path)
 
 
-def test_prediction_shapes_probabilities_and_ranking(predictor, sample_table):
+def test_prediction_shapes_probabilities_and_ranking(predictor, sample_window):
     meta = predictor.metadata
-    result = predictor.predict_tracks(sample_table)
+    result = predictor.predict_tracks(sample_window)
     pred = result.prediction
     assert len(pred) > 0
     assert pred.trajectories.shape == (len(pred), meta.top_k, meta.t_pred, 2)
@@ -50,9 +50,9 @@ def test_prediction_shapes_probabilities_and_ranking(predictor, sample_table):
     np.testing.assert_allclose(pred.t0, pred.step * meta.dt)
 
 
-def test_top_k_keeps_leading_modes_renormalised(predictor, sample_table):
-    full = predictor.predict_tracks(sample_table).prediction
-    two = predictor.predict_tracks(sample_table, top_k=2).prediction
+def test_top_k_keeps_leading_modes_renormalised(predictor, sample_window):
+    full = predictor.predict_tracks(sample_window).prediction
+    two = predictor.predict_tracks(sample_window, top_k=2).prediction
     np.testing.assert_array_equal(two.trajectories, full.trajectories[:, :2])
     np.testing.assert_array_equal(two.mode_indices, full.mode_indices[:, :2])
     expected = full.probabilities[:, :2] / full.probabilities[:, :2].sum(axis=1, keepdims=True)
@@ -61,14 +61,14 @@ def test_top_k_keeps_leading_modes_renormalised(predictor, sample_table):
 
 
 @pytest.mark.parametrize("top_k", [0, "model+1"])
-def test_top_k_outside_model_range_is_refused(predictor, sample_table, top_k):
+def test_top_k_outside_model_range_is_refused(predictor, sample_window, top_k):
     k = predictor.metadata.top_k + 1 if top_k == "model+1" else top_k
     with pytest.raises(GcfError, match="top_k"):
-        predictor.predict_tracks(sample_table, top_k=k)
+        predictor.predict_tracks(sample_window, top_k=k)
 
 
-def test_plain_arrays_select_neighbours_like_the_track_path(predictor, sample_table):
-    scenes = _busiest_scenes(predictor, sample_table)
+def test_plain_arrays_select_neighbours_like_the_track_path(predictor, sample_window):
+    scenes = _busiest_scenes(predictor, sample_window)
     # Every agent at this step is a target and a candidate; each target's candidates are the others.
     others = np.stack([np.delete(scenes.target_obs, b, axis=0) for b in range(len(scenes))])
     from_arrays = predictor.scenes_from_arrays(scenes.target_obs, others)
@@ -81,8 +81,8 @@ def test_plain_arrays_select_neighbours_like_the_track_path(predictor, sample_ta
     np.testing.assert_array_equal(plain.probabilities, tracked.probabilities)
 
 
-def test_masked_out_neighbours_are_ignored(predictor, sample_table):
-    scenes = _busiest_scenes(predictor, sample_table)
+def test_masked_out_neighbours_are_ignored(predictor, sample_window):
+    scenes = _busiest_scenes(predictor, sample_window)
     others = np.stack([np.delete(scenes.target_obs, b, axis=0) for b in range(len(scenes))])
     junk = np.full_like(others[:, :1], np.nan)  # NaN is allowed where the mask is false
     padded = np.concatenate([others, junk], axis=1)
@@ -106,20 +106,20 @@ def test_targets_alone_and_bad_arrays(predictor):
     assert empty.trajectories.shape == (0, meta.top_k, meta.t_pred, 2)
 
 
-def test_chunked_batches_give_the_same_predictions(model_path, predictor, sample_table):
+def test_chunked_batches_give_the_same_predictions(model_path, predictor, sample_window):
     if predictor.metadata.precision == "int8":
         pytest.skip("dynamic int8 quantisation scales activations per batch: batching matters")
     small = Predictor(model_path, threads=1, max_batch=5)
-    a = predictor.predict_tracks(sample_table).prediction
-    b = small.predict_tracks(sample_table).prediction
+    a = predictor.predict_tracks(sample_window).prediction
+    b = small.predict_tracks(sample_window).prediction
     np.testing.assert_array_equal(a.agent, b.agent)
     np.testing.assert_array_equal(a.step, b.step)
     np.testing.assert_allclose(a.trajectories, b.trajectories, rtol=0, atol=1e-4)
     np.testing.assert_allclose(a.probabilities, b.probabilities, atol=1e-5)
 
 
-def test_concurrent_predict_calls_agree(predictor, sample_table):
-    scenes = _busiest_scenes(predictor, sample_table)
+def test_concurrent_predict_calls_agree(predictor, sample_window):
+    scenes = _busiest_scenes(predictor, sample_window)
     expected = predictor.predict(scenes).trajectories
     results: list[np.ndarray] = []
     work = lambda: results.append(predictor.predict(scenes).trajectories)  # noqa: E731
@@ -133,46 +133,46 @@ def test_concurrent_predict_calls_agree(predictor, sample_table):
         np.testing.assert_allclose(result, expected, rtol=1e-6, atol=1e-6)
 
 
-def test_utm_offset_shifts_predictions(predictor, sample_table):
+def test_utm_offset_shifts_predictions(predictor, sample_window):
     shift = np.array([5e5, 4.5e6])
-    base = predictor.predict_tracks(sample_table).prediction
-    utm = predictor.predict_tracks(_moved(sample_table, shift)).prediction
+    base = predictor.predict_tracks(sample_window).prediction
+    utm = predictor.predict_tracks(_moved(sample_window, shift)).prediction
     np.testing.assert_array_equal(base.agent, utm.agent)
     np.testing.assert_allclose(utm.trajectories - shift, base.trajectories, rtol=0, atol=1e-3)
     np.testing.assert_allclose(utm.probabilities, base.probabilities, atol=1e-5)
 
 
-def test_rotating_the_world_rotates_predictions(predictor, sample_table):
+def test_rotating_the_world_rotates_predictions(predictor, sample_window):
     angle = np.deg2rad(37.0)
     spec = predictor.metadata.spec
-    base = build_scenes(resample(sample_table, spec.dt), spec)
+    base = build_scenes(resample(sample_window, spec.dt), spec)
     rows = moving(base.target_obs)  # a standing target has no heading to rotate with
     assert rows.sum() > 0
-    turned = predictor.predict_tracks(_moved(sample_table, angle=angle)).prediction
+    turned = predictor.predict_tracks(_moved(sample_window, angle=angle)).prediction
     c, s = np.cos(angle), np.sin(angle)
     expected = predictor.predict(base).trajectories @ np.array([[c, s], [-s, c]])
     np.testing.assert_allclose(turned.trajectories[rows], expected[rows], rtol=0, atol=1e-3)
 
 
-def test_short_histories_are_skipped_and_named(predictor, sample_table):
+def test_short_histories_are_skipped_and_named(predictor, sample_window):
     dt, t_obs = predictor.metadata.dt, predictor.metadata.t_obs
-    t0 = float(np.median(sample_table.time))
+    t0 = float(predictor.predict_tracks(sample_window).prediction.t0.max())
     short_t = t0 - dt * np.arange(t_obs - 1)[::-1] + 1e-3  # t_obs - 1 steps up to just past t0
-    names = np.concatenate([sample_table.agent_names[sample_table.agent], ["short"] * len(short_t)])
-    table = table_from_arrays(np.concatenate([sample_table.time, short_t]), names,
-                              np.concatenate([sample_table.xy, np.zeros((len(short_t), 2))]))
+    table = table_from_arrays(
+        np.concatenate([sample_window.time, short_t]),
+        np.concatenate([sample_window.agent_names[sample_window.agent], ["short"] * len(short_t)]),
+        np.concatenate([sample_window.xy, np.zeros((len(short_t), 2))]))
     every = predictor.predict_tracks(table)
     assert "short" in every.skipped_agents
     assert "short" not in every.prediction.agent_ids
-    step_time = np.floor(t0 / dt) * dt
-    at = predictor.predict_tracks(table, at=step_time)
+    at = predictor.predict_tracks(table, at=t0)
     assert "short" in at.skipped_agents
-    assert np.all(at.prediction.step == at.prediction.step[0])
+    assert len(at.prediction) > 0 and np.all(at.prediction.t0 == t0)
 
 
-def test_off_grid_time_is_refused(predictor, sample_table):
+def test_off_grid_time_is_refused(predictor, sample_window):
     with pytest.raises(GcfError, match="not on the model grid") as err:
-        predictor.predict_tracks(sample_table, at=predictor.metadata.dt * 10.5)
+        predictor.predict_tracks(sample_window, at=predictor.metadata.dt * 10.5)
     assert err.value.field == "at"
 
 

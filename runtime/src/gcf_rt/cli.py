@@ -86,8 +86,8 @@ def predict(
             if err.path != table.source and err.field != "at":
                 raise
             # Coarse sampling and an off-grid --at depend on how the time column was read.
-            raise GcfError(f"{err.reason} (time column {time_col!r} read as {time_unit:g} s per "
-                           "unit; see --time-unit)", path=err.path, line=err.line,
+            raise GcfError(f"{err.reason}; time column {time_col!r} read as {time_unit:g} s per "
+                           "unit (--time-unit)", path=err.path, line=err.line,
                            field=err.field) from None
         write_prediction(result.prediction, out, time_unit)
         if plot is not None:

@@ -88,6 +88,7 @@ class OnlinePredictor:
 
     def observe(self, t: float, ids: ArrayLike, xy: ArrayLike) -> Scenes | None:
         """`update` without the model: the world-frame scenes at the newly completed step."""
+        t = float(t)
         frame = self._validated_frame(t, ids, xy)
         dt = self.spec.dt
         for name, point in zip(frame.agent_names[frame.agent], frame.xy):

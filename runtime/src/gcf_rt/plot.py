@@ -45,7 +45,7 @@ def plot_step(path: str | Path, tracks: TrackTable, prediction: Prediction, step
     t0 = step * prediction.dt
     rows = np.flatnonzero(prediction.step == step)
     recent = (tracks.time >= t0 - history_s - 1e-9) & (tracks.time <= t0 + 1e-9)
-    figure = Figure(figsize=(9, 6), dpi=120)
+    figure = Figure(figsize=_figure_size(tracks.xy[recent]), dpi=120)
     axes = figure.add_subplot()
     for code in np.unique(tracks.agent[recent]):
         own = recent & (tracks.agent == code)
@@ -67,12 +67,20 @@ def plot_step(path: str | Path, tracks: TrackTable, prediction: Prediction, step
             path_xy = np.vstack([start, prediction.trajectories[row, mode]])
             axes.plot(path_xy[:, 0], path_xy[:, 1], color=colour, linewidth=0.5 + 2.5 * p,
                       alpha=0.2 + 0.8 * p, zorder=2)
-    axes.set_aspect("equal", adjustable="datalim")
+    axes.set_aspect("equal", adjustable="box")
     axes.set_xlabel("x [m]")
     axes.set_ylabel("y [m]")
     axes.set_title(f"t0 = {t0 / time_unit:g} (input time units): {len(rows)} agents, "
                    f"{prediction.trajectories.shape[1]} modes each; width ~ probability")
     try:
-        figure.savefig(path)
+        figure.savefig(path, bbox_inches="tight")
     except (OSError, ValueError) as err:  # ValueError: an extension matplotlib cannot write
         raise GcfError(f"cannot write plot: {err}", path=str(path)) from None
+
+
+def _figure_size(points: np.ndarray, width: float = 12.0) -> tuple[float, float]:
+    """Inches for true-scale axes: a road scene is long and thin, a crossing nearly square."""
+    if len(points) == 0:
+        return width, width / 2
+    span = np.ptp(points, axis=0) + 10.0  # metres, with a margin
+    return width, float(np.clip(width * span[1] / span[0], 2.5, 9.0)) + 1.0

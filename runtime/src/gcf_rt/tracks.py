@@ -125,7 +125,8 @@ def _drop_duplicates(table: TrackTable) -> TrackTable:
     if clash.any():
         i = int(np.flatnonzero(clash)[0])
         first, second = table.line[order[i]], table.line[order[i + 1]]
-        raise GcfError(f"agent {table.agent_names[a[i]]!r} has two different positions at time "
+        name = str(table.agent_names[a[i]])  # not numpy's repr, np.str_('7')
+        raise GcfError(f"agent {name!r} has two different positions at time "
                        f"{t[i]:g} (also line {first})", path=table.source, line=int(second),
                        field="time")
     keep = np.concatenate([[True], ~same_key])
