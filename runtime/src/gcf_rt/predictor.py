@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import onnxruntime as ort
@@ -14,6 +15,9 @@ from gcf_rt.errors import GcfError
 from gcf_rt.metadata import ModelMetadata, read_metadata
 from gcf_rt.scene import Scenes, assemble, build_scenes, empty_scenes, normalize, select_neighbors
 from gcf_rt.tracks import GridTracks, TrackTable, grid_steps, resample
+
+if TYPE_CHECKING:  # gcf_rt.explain builds on this module
+    from gcf_rt.explain import Explanation
 
 log = logging.getLogger(__name__)
 
@@ -144,6 +148,12 @@ class Predictor:
         """Execution providers the session actually runs on, in priority order."""
         return self._session.get_providers()
 
+    @property
+    def attention_names(self) -> tuple[str, ...]:
+        """The attention maps a ``--with-attention`` export outputs after the contract's three;
+        empty for a plain export."""
+        return tuple(arg.name for arg in self._session.get_outputs()[len(OUTPUT_NAMES):])
+
     def predict(self, scenes: Scenes | np.ndarray, neighbors: np.ndarray | None = None,
                 neighbor_mask: np.ndarray | None = None, *, top_k: int | None = None) -> Prediction:
         """Predict a batch of world-frame scenes.
@@ -159,21 +169,44 @@ class Predictor:
         elif neighbors is not None or neighbor_mask is not None:
             raise GcfError("neighbours come inside a Scenes batch; pass them only with plain "
                            "target arrays")
+        return self._predict(scenes, top_k, (), with_ids=not from_arrays)[0]
+
+    def explain(self, scenes: Scenes, *, top_k: int | None = None) -> Explanation:
+        """`predict` a `Scenes` batch and keep the attention maps behind each prediction.
+
+        Needs an export made with ``--with-attention``; see `gcf_rt.explain.Explanation`.
+        """
+        from gcf_rt.explain import Explanation, require_attention
+
+        require_attention(self)
+        if len(scenes) == 0:
+            raise GcfError("no scenes to explain")
+        prediction, maps = self._predict(scenes, top_k, self.attention_names, with_ids=True)
+        return Explanation.from_outputs(prediction, scenes, maps, self.metadata)
+
+    def _predict(self, scenes: Scenes, top_k: int | None, attention: Sequence[str], *,
+                 with_ids: bool) -> tuple[Prediction, dict[str, np.ndarray]]:
+        """Run checked scenes in chunks of ``max_batch``; also fetch the ``attention`` outputs,
+        raw (all of the model's top-k rows)."""
         self._check_scenes(scenes)
         k = self._top_k(top_k)
         n = len(scenes)
         trajectories = np.empty((n, k, self.metadata.t_pred, 2))
         probabilities = np.empty((n, k))
         modes = np.empty((n, k), dtype=np.int64)
+        chunks = []
         with quiet_overflow():
             for lo in range(0, n, self.max_batch):
                 rows = slice(lo, lo + self.max_batch)
-                trajectories[rows], probabilities[rows], modes[rows] = self._run(
-                    scenes.take(rows), k)
-        if from_arrays or (scenes.agent < 0).any():  # no agent ids to report
-            return Prediction(trajectories, probabilities, modes, self.metadata.dt)
+                trajectories[rows], probabilities[rows], modes[rows], maps = self._run(
+                    scenes.take(rows), k, attention)
+                chunks.append(maps)
+        maps = {name: np.concatenate([chunk[i] for chunk in chunks])
+                for i, name in enumerate(attention)}
+        if not with_ids or (scenes.agent < 0).any():  # no agent ids to report
+            return Prediction(trajectories, probabilities, modes, self.metadata.dt), maps
         return Prediction(trajectories, probabilities, modes, self.metadata.dt, scenes.agent,
-                          scenes.step, scenes.agent_names)
+                          scenes.step, scenes.agent_names), maps
 
     def scenes_from_arrays(self, target_obs: np.ndarray, neighbors: np.ndarray | None = None,
                            neighbor_mask: np.ndarray | None = None) -> Scenes:
@@ -226,7 +259,7 @@ class Predictor:
         """
         spec = self.metadata.spec
         grid = resample(tracks, spec.dt, dt_in=dt_in)
-        steps = None if at is None else np.array([_grid_step(at, spec.dt)])
+        steps = None if at is None else np.array([grid_step(at, spec.dt)])
         with quiet_overflow():
             parts = [self.predict(build_scenes(grid, spec, steps=block), top_k=top_k)
                      for block in _step_blocks(grid, spec.t_obs, steps, self.max_batch)]
@@ -258,11 +291,14 @@ class Predictor:
         _require_finite(scenes.neighbor_obs[scenes.neighbor_mask.astype(bool)],
                         "neighbour histories")
 
-    def _run(self, scenes: Scenes, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One session run: normalise, infer, keep the first k modes, back to the world frame."""
+    def _run(self, scenes: Scenes, k: int, attention: Sequence[str]
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+        """One session run: normalise, infer, keep the first k modes, back to the world frame;
+        the ``attention`` outputs come back as the model wrote them."""
         if len(scenes) == 0:
             t_pred = self.metadata.t_pred
-            return np.zeros((0, k, t_pred, 2)), np.zeros((0, k)), np.zeros((0, k), np.int64)
+            return (np.zeros((0, k, t_pred, 2)), np.zeros((0, k)), np.zeros((0, k), np.int64),
+                    [])
         dt = self.metadata.dt
         inputs = normalize(scenes)
         feed = {"target_obs": inputs.target_obs, "neighbor_obs": inputs.neighbor_obs,
@@ -270,7 +306,8 @@ class Predictor:
         # Far-out histories can overflow float32 in the target frame; refuse rather than guess.
         for name in ("target_obs", "neighbor_obs"):
             _require_finite(feed[name], f"{name} in the target frame (float32)", scenes, dt)
-        trajectories, probabilities, modes = self._session.run(list(OUTPUT_NAMES), feed)
+        trajectories, probabilities, modes, *maps = self._session.run(
+            [*OUTPUT_NAMES, *attention], feed)
         if trajectories.shape[1] < k:
             raise GcfError(f"model returned {trajectories.shape[1]} modes, metadata promises "
                            f"{self.metadata.top_k}", path=self.model_path)
@@ -278,7 +315,7 @@ class Predictor:
         _require_finite(probabilities, "model probabilities", scenes, dt)
         probabilities = probabilities[:, :k].astype(np.float64)
         probabilities /= probabilities.sum(axis=1, keepdims=True)
-        return inputs.frame.inverse(trajectories[:, :k]), probabilities, modes[:, :k]
+        return inputs.frame.inverse(trajectories[:, :k]), probabilities, modes[:, :k], maps
 
 
 def _open(path: Path, threads: int | None,
@@ -341,7 +378,7 @@ def _require_finite(values: np.ndarray, what: str, scenes: Scenes | None = None,
     raise GcfError(f"{what} are not finite{where}")
 
 
-def _grid_step(at: float, dt: float) -> int:
+def grid_step(at: float, dt: float) -> int:
     """The grid step of time ``at`` (seconds); refuse a time between grid points."""
     steps = grid_steps(at, at, dt) if np.isfinite(at) else range(0)
     if len(steps) != 1:
