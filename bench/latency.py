@@ -134,14 +134,21 @@ def feeds_of(norm) -> dict[str, np.ndarray]:
             "neighbor_mask": norm.neighbor_mask}
 
 
-def run_cpp(model: Path, batch: int, threads: int, budget_s: float) -> dict | None:
-    """The C++ benchmark binary (built by `make test-cpp`), if present."""
+def run_cpp(model: Path, batch: int, threads: int) -> dict | None:
+    """C++ `gcf::Predictor` end to end and its Run alone, from the CMake-built gcf_bench (as
+    `make test-cpp` builds it); None when it has not been built. Spinning on, as in onnxruntime's
+    Python default, so that both runtimes are measured alike."""
     if not CPP_BENCH.is_file():
         return None
+    iterations = {1: 400, 16: 200, 64: 100, 256: 50}[batch]
     raw = subprocess.run([str(CPP_BENCH), "--model", str(model), "--batch", str(batch),
-                          "--threads", str(threads), "--seconds", str(budget_s)],
+                          "--iterations", str(iterations), "--warmup", "20", "--agents", "25",
+                          "--intra-threads", str(threads), "--spin"],
                          capture_output=True, text=True, check=True).stdout
-    return json.loads(raw)
+    result = json.loads(raw)
+    as_stats = lambda p: {"p50_ms": p["p50"], "p90_ms": p["p90"], "p99_ms": p["p99"],  # noqa: E731
+                          "iterations": iterations, "p99_over_p50": p["p99"] / p["p50"]}
+    return {"predict": as_stats(result["predict_ms"]), "run": as_stats(result["run_ms"])}
 
 
 def settings_sweep(path: Path, feeds_by_batch: dict[int, dict], budget_s: float) -> list[dict]:
@@ -258,7 +265,7 @@ def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None
                 record(f"gcf_rt e2e {precision}",
                        time_calls(lambda: predictor.predict(targets, candidates), budget_s,
                                   min_iters))
-                cpp = run_cpp(m[precision], batch, threads, budget_s)
+                cpp = run_cpp(m[precision], batch, threads)
                 if cpp is not None:
                     record(f"cpp e2e {precision}", cpp["predict"])
                     record(f"cpp run {precision}", cpp["run"])

@@ -25,8 +25,10 @@ run cmake -S "$HERE" -B "$HERE/build" -DCMAKE_BUILD_TYPE=Release -DONNXRUNTIME_R
 run cmake --build "$HERE/build" -j "$JOBS"
 run ctest --test-dir "$HERE/build" --output-on-failure
 
-# Leak detection stays on: ONNX Runtime's allocations are all released by the time a test exits
-# (the Env is owned by the Predictor), so LeakSanitizer reports only our own leaks.
+# Leak detection stays on (detect_leaks=1): with ORT 1.32 LeakSanitizer finds nothing in
+# onnxruntime's own allocations (its globals stay reachable, the Env and Session die with the
+# Predictor), so any report is ours. Should a future ORT leak at exit, suppress it by library
+# (LSAN_OPTIONS=suppressions=...: leak:libonnxruntime) rather than turning detection off.
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=0:strict_string_checks=1}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1}
 run cmake -S "$HERE" -B "$HERE/build-asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DGCF_SANITIZE=ON \

@@ -4,7 +4,6 @@
 #include "gcf/contract.hpp"
 
 #include <algorithm>
-#include <cfloat>
 #include <cmath>
 #include <map>
 #include <numeric>
@@ -53,13 +52,15 @@ double pairwise_sum(const double* a, std::size_t n) {
     return pairwise_sum(a, n2) + pairwise_sum(a + n2, n - n2);
 }
 
-float to_model_float(double value) {
-    // Converting an out-of-range double to float is undefined behaviour; refuse instead.
-    if (!(std::fabs(value) <= static_cast<double>(FLT_MAX))) {
-        throw Error("target-frame coordinate " + detail::py_str(value) +
-                    " does not fit the model's float32 input (coordinates too far apart)");
-    }
-    return static_cast<float>(value);
+// Doubles at or beyond this round to infinity in float32 (FLT_MAX plus half an ulp).
+constexpr double kFloatOverflow = 0x1.ffffffp127;
+
+// The float32 model input; false where numpy's astype(float32) would give inf (converting such
+// a double is undefined behaviour in C++).
+bool to_model_float(double value, float& out) {
+    if (!(std::fabs(value) < kFloatOverflow)) return false;
+    out = static_cast<float>(value);
+    return true;
 }
 
 }  // namespace
@@ -291,18 +292,19 @@ std::int64_t select_neighbors(const Point* target, const Point* candidates, std:
     return static_cast<std::int64_t>(scratch.inside.size() - taken);
 }
 
-StepRange scene_steps(const GridTracks& tracks, const SceneSpec& spec) {
-    StepRange range{0, -1};
-    bool any = false;
+std::vector<std::int64_t> scene_steps(const GridTracks& tracks, const SceneSpec& spec) {
+    std::vector<std::pair<std::int64_t, std::int64_t>> covered;  // [first full window, end]
     for (std::size_t s = 0; s < tracks.segments(); ++s) {
         const std::int64_t first_end = tracks.start[s] + spec.t_obs - 1;
-        const std::int64_t last_end = tracks.end(s);
-        if (last_end < first_end) continue;
-        range.first = any ? std::min(range.first, first_end) : first_end;
-        range.last = any ? std::max(range.last, last_end) : last_end;
-        any = true;
+        if (tracks.end(s) >= first_end) covered.emplace_back(first_end, tracks.end(s));
     }
-    return range;
+    std::sort(covered.begin(), covered.end());
+    std::vector<std::int64_t> steps;
+    for (const auto& [lo, hi] : covered) {
+        const std::int64_t from = steps.empty() ? lo : std::max(lo, steps.back() + 1);
+        for (std::int64_t n = from; n <= hi; ++n) steps.push_back(n);
+    }
+    return steps;
 }
 
 StepScenes scenes_at(const GridTracks& tracks, const SceneSpec& spec, std::int64_t step) {
@@ -347,14 +349,15 @@ void assemble(const Point* target, const Point* candidates, const std::vector<st
               const TargetFrame& frame, const SceneSpec& spec, float* target_out,
               float* neighbors_out, std::uint8_t* mask_out) {
     const std::size_t t_obs = static_cast<std::size_t>(spec.t_obs);
-    const auto write_history = [&](const Point* history, float* out) {
+    const auto write_history = [&](const Point* history, float* out, const char* tensor) {
         for (std::size_t i = 0; i < t_obs; ++i) {
             const Point q = frame.forward(history[i]);
-            out[2 * i] = to_model_float(q.x);
-            out[2 * i + 1] = to_model_float(q.y);
+            if (!to_model_float(q.x, out[2 * i]) || !to_model_float(q.y, out[2 * i + 1])) {
+                throw Error(std::string(tensor) + " in the target frame (float32) are not finite");
+            }
         }
     };
-    write_history(target, target_out);
+    write_history(target, target_out, "target_obs");
     std::fill(neighbors_out, neighbors_out + static_cast<std::size_t>(spec.n_max) * t_obs * 2,
               0.0f);
     std::fill(mask_out, mask_out + spec.n_max, std::uint8_t{0});
@@ -365,7 +368,7 @@ void assemble(const Point* target, const Point* candidates, const std::vector<st
     }
     for (const std::int64_t c : chosen) {
         write_history(candidates + static_cast<std::size_t>(c) * t_obs,
-                      neighbors_out + slot * t_obs * 2);
+                      neighbors_out + slot * t_obs * 2, "neighbor_obs");
         mask_out[slot++] = 1;
     }
 }

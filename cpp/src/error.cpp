@@ -24,4 +24,7 @@ Error::Error(const std::string& reason, std::optional<std::string> path,
       line_(line),
       field_(std::move(field)) {}
 
+SceneError::SceneError(std::size_t scene, const std::string& problem)
+    : Error("scene " + std::to_string(scene) + ": " + problem), scene_(scene), problem_(problem) {}
+
 }  // namespace gcf

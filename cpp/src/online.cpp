@@ -59,7 +59,6 @@ void OnlinePredictor::check_frame(double t, const std::string* ids, const Point*
                     " s)");
     }
     grid_steps(t, t, spec_.dt);  // throws for a time the grid cannot index (a C++-only check)
-    t_now_ = t;
     if (count > 0 && (ids == nullptr || xy == nullptr))
         throw Error("update: null ids or positions");
     const std::string source = "frame t=" + detail::py_g(t);
@@ -88,6 +87,7 @@ void OnlinePredictor::check_frame(double t, const std::string* ids, const Point*
                         source, line(b), "time");
         }
     }
+    t_now_ = t;  // only a valid frame moves time on
 }
 
 const StepPredictions& OnlinePredictor::update(double t, const std::string* ids, const Point* xy,

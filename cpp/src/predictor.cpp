@@ -21,35 +21,38 @@ double seconds_since(Clock::time_point start) {
 void check_history(const Point* points, std::size_t n, std::size_t scene, const std::string& what) {
     for (std::size_t i = 0; i < n; ++i) {
         if (!std::isfinite(points[i].x) || !std::isfinite(points[i].y)) {
-            throw Error("scene " + std::to_string(scene) + ": " + what + " point " +
-                        std::to_string(i) + " is not finite (" + detail::py_str(points[i].x) +
-                        ", " + detail::py_str(points[i].y) + ")");
+            throw SceneError(scene, what + " point " + std::to_string(i) + " is not finite (" +
+                                        detail::py_str(points[i].x) + ", " +
+                                        detail::py_str(points[i].y) + ")");
         }
     }
 }
 
 void validate(const Scene& scene, std::size_t index, const SceneSpec& spec) {
-    const auto where = "scene " + std::to_string(index) + ": ";
     if (scene.steps != static_cast<std::size_t>(spec.t_obs)) {
-        throw Error(where + "history has " + std::to_string(scene.steps) +
-                    " points; the model needs t_obs=" + std::to_string(spec.t_obs));
+        throw SceneError(index, "history has " + std::to_string(scene.steps) +
+                                    " points; the model needs t_obs=" + std::to_string(spec.t_obs));
     }
-    if (scene.target == nullptr) throw Error(where + "no target history");
+    if (scene.target == nullptr) throw SceneError(index, "no target history");
     if (scene.neighbor_count > 0 && scene.neighbors == nullptr) {
-        throw Error(where + "neighbor_count is " + std::to_string(scene.neighbor_count) +
-                    " but neighbors is null");
+        throw SceneError(index, "neighbor_count is " + std::to_string(scene.neighbor_count) +
+                                    " but neighbors is null");
     }
     if (scene.self_index < -1 ||
         scene.self_index >= static_cast<std::ptrdiff_t>(scene.neighbor_count)) {
-        throw Error(where + "self_index " + std::to_string(scene.self_index) +
-                    " is not -1 or a row of " + std::to_string(scene.neighbor_count) +
-                    " neighbours");
+        throw SceneError(index, "self_index " + std::to_string(scene.self_index) +
+                                    " is not -1 or a row of " +
+                                    std::to_string(scene.neighbor_count) + " neighbours");
     }
     check_history(scene.target, scene.steps, index, "target");
     for (std::size_t c = 0; c < scene.neighbor_count; ++c) {
         check_history(scene.neighbors + c * scene.steps, scene.steps, index,
                       "neighbour " + std::to_string(c));
     }
+}
+
+bool all_finite(const float* values, std::size_t n) {
+    return std::all_of(values, values + n, [](float v) { return std::isfinite(v); });
 }
 
 }  // namespace
@@ -80,8 +83,12 @@ void Predictor::Impl::run_chunk(const Scene* all_scenes, std::size_t first, std:
         ws.frames[b] = TargetFrame::fit(s.target, spec.t_obs);
         ws.dropped[b] = select_neighbors(s.target, s.neighbors, s.neighbor_count, s.self_index,
                                          spec, ws.selection, ws.chosen[b]);
-        assemble(s.target, s.neighbors, ws.chosen[b], ws.frames[b], spec, ws.target(b),
-                 ws.neighbors(b), ws.mask(b));
+        try {
+            assemble(s.target, s.neighbors, ws.chosen[b], ws.frames[b], spec, ws.target(b),
+                     ws.neighbors(b), ws.mask(b));
+        } catch (const Error& err) {
+            throw SceneError(first + b, err.reason());
+        }
     }
     Ort::IoBinding& binding = ws.binding(count);
     timings.prepare_s += seconds_since(start);
@@ -95,13 +102,12 @@ void Predictor::Impl::run_chunk(const Scene* all_scenes, std::size_t first, std:
     for (std::size_t b = 0; b < count; ++b) {
         const float* traj = ws.trajectories(b);
         const float* prob = ws.probabilities(b);
-        const auto finite = [](float v) { return std::isfinite(v); };
-        const std::size_t traj_values =
-            std::size_t(all_k) * t_pred * 2;  // every mode, as Python checks
-        if (!std::all_of(traj, traj + traj_values, finite) ||
-            !std::all_of(prob, prob + all_k, finite)) {
-            throw Error("model outputs contain NaN or infinity for scene " +
-                        std::to_string(first + b));
+        // Every mode is checked, as the Python runtime checks the whole output.
+        if (!all_finite(traj, std::size_t(all_k) * t_pred * 2)) {
+            throw SceneError(first + b, "model trajectories are not finite");
+        }
+        if (!all_finite(prob, std::size_t(all_k))) {
+            throw SceneError(first + b, "model probabilities are not finite");
         }
         Prediction& p = out[b];
         p.modes = k;

@@ -2,8 +2,11 @@
 // failures, and a main that runs every case (or those named on the command line).
 #pragma once
 
+#include <unistd.h>
+
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <functional>
 #include <string>
 #include <vector>
@@ -36,6 +39,21 @@ struct Register {
 inline void fail(const char* file, int line, const std::string& what) {
     std::printf("  FAILED %s:%d: %s\n", file, line, what.c_str());
     ++failures();
+}
+
+// A scratch folder for this test process, removed when it exits.
+inline const std::filesystem::path& temp_dir() {
+    struct Dir {
+        std::filesystem::path path =
+            std::filesystem::temp_directory_path() / ("gcf_test_" + std::to_string(::getpid()));
+        Dir() { std::filesystem::create_directories(path); }
+        ~Dir() {
+            std::error_code ec;
+            std::filesystem::remove_all(path, ec);
+        }
+    };
+    static const Dir dir;
+    return dir.path;
 }
 
 // Command-line arguments after the case filter, for fixtures (model path, data files).

@@ -1,3 +1,4 @@
+cmake_minimum_required(VERSION 3.16)  # NEW policies in script mode
 # Bad input to gcf_predict ends with exit code 2 and one stderr line naming file:line and field.
 # Run as: cmake -DGCF_PREDICT=... -DMODEL=... -DWORK=... -P cli_errors.cmake
 file(REMOVE_RECURSE "${WORK}")

@@ -8,8 +8,6 @@
 #include <string>
 #include <vector>
 
-#include <unistd.h>
-
 #include "check.hpp"
 #include "gcf/contract.hpp"
 #include "gcf/metadata.hpp"
@@ -24,10 +22,7 @@ std::vector<Point> constant(Point p, int n) {
 }
 
 std::string write_temp(const std::string& name, const std::string& text) {
-    const auto dir =
-        std::filesystem::temp_directory_path() / ("gcf_contract_test_" + std::to_string(getpid()));
-    std::filesystem::create_directories(dir);
-    const std::string path = (dir / name).string();
+    const std::string path = (test::temp_dir() / name).string();
     std::ofstream(path, std::ios::binary) << text;
     return path;
 }
@@ -204,7 +199,32 @@ TEST(assemble_fills_slot_zero_pads_with_zeros_and_refuses_float_overflow) {
     const TargetFrame far_frame = TargetFrame::fit(far.data(), 2);
     CHECK_THROWS(assemble(far.data(), cands.data(), {}, far_frame, spec, t_out.data(), n_out.data(),
                           mask.data()),
-                 "does not fit the model's float32 input");
+                 "target_obs in the target frame (float32) are not finite");
+    // numpy's astype(float32) keeps 3.4e38 (rounds to FLT_MAX) and gives inf for 3.5e38.
+    const std::vector<Point> edge{{-3.4e38, 0}, {0, 0}};
+    assemble(edge.data(), cands.data(), {}, TargetFrame::fit(edge.data(), 2), spec, t_out.data(),
+             n_out.data(), mask.data());
+    CHECK(std::isfinite(t_out[0]) && t_out[0] > 3.3e38f);
+    const std::vector<Point> over{{-3.5e38, 0}, {0, 0}};
+    CHECK_THROWS(assemble(over.data(), cands.data(), {}, TargetFrame::fit(over.data(), 2), spec,
+                          t_out.data(), n_out.data(), mask.data()),
+                 "(float32) are not finite");
+}
+
+TEST(scene_steps_list_only_covered_steps) {
+    // Two recordings a day apart (epoch-like times): no walk over the empty range between.
+    std::vector<double> t;
+    std::vector<Point> xy;
+    for (int i = 0; i < 5; ++i) {
+        t.push_back(0.4 * i);
+        xy.push_back({double(i), 0});
+        t.push_back(86400.0 + 0.4 * i);
+        xy.push_back({double(i), 0});
+    }
+    const GridTracks grid =
+        resample(table_from_rows(t, std::vector<std::string>(10, "a"), xy), 0.4);
+    const std::vector<std::int64_t> steps = scene_steps(grid, spec_with(4, 8, 30.0));
+    CHECK((steps == std::vector<std::int64_t>{3, 4, 216003, 216004}));
 }
 
 TEST(scenes_at_takes_segments_covering_the_window) {
@@ -223,8 +243,7 @@ TEST(scenes_at_takes_segments_covering_the_window) {
     }
     const GridTracks grid = resample(table_from_rows(t, ids, xy), 0.4);
     const SceneSpec spec = spec_with(4, 8, 30.0);
-    const StepRange steps = scene_steps(grid, spec);
-    CHECK(steps.first == 3 && steps.last == 9);
+    CHECK((scene_steps(grid, spec) == std::vector<std::int64_t>{3, 4, 5, 6, 7, 8, 9}));
     CHECK(scenes_at(grid, spec, 3).segments.size() == 1);
     const StepScenes at9 = scenes_at(grid, spec, 9);
     CHECK(at9.segments.size() == 2 && at9.windows.size() == 8);

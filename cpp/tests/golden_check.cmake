@@ -1,3 +1,4 @@
+cmake_minimum_required(VERSION 3.16)  # NEW policies in script mode
 # gcf_predict against committed goldens (written by `parity.py --write-golden` from the Python
 # CLI). Needs no Python. Skipped when the goldens were made with another model: they hold that
 # model's numbers, which no test asserts on its own.
@@ -25,7 +26,7 @@ foreach(case IN LISTS cases)
   list(GET fields 1 input)
   list(GET fields 2 args)
   separate_arguments(args UNIX_COMMAND "${args}")
-  if(input STREQUAL "@SAMPLE@")
+  if(input STREQUAL "<sample>")
     set(input "${SAMPLE}")
   else()
     set(input "${GOLDEN}/${input}")

@@ -107,11 +107,8 @@ std::size_t check_online_matches_batch(const TrackTable& table) {
     const Predictor& p = shared_predictor();
     const SceneSpec& spec = p.spec();
     const GridTracks grid = resample(table, spec.dt, spec.dt);
-    std::set<std::int64_t> batch_steps;
-    const StepRange range = scene_steps(grid, spec);
-    for (std::int64_t s = range.first; s <= range.last; ++s) {
-        if (!scenes_at(grid, spec, s).segments.empty()) batch_steps.insert(s);
-    }
+    const std::vector<std::int64_t> covered = scene_steps(grid, spec);
+    const std::set<std::int64_t> batch_steps(covered.begin(), covered.end());
     OnlinePredictor online(p);
     std::size_t emitted = 0;
     for (const Frame& f : frames_of(table)) {
@@ -194,7 +191,8 @@ TEST(bad_frames_are_refused_like_bad_rows) {
                  "two different positions");
     CHECK_THROWS(online.update(2.2, {"a"}, {}), "different lengths");
     CHECK_THROWS(online.update(1e300, {"a"}, {{0.0, 0.0}}), "too far from 0");
-    online.update(2.3, {"a", "a"}, {{5.0, 0.0}, {5.0, 0.0}});  // an exact repeat is fine
+    // None of the refused frames moved time on; an exact repeat within a frame is fine.
+    online.update(2.0, {"a", "a"}, {{5.0, 0.0}, {5.0, 0.0}});
     CHECK(online.tracked_agents() == std::vector<std::string>{"a"});
     CHECK_THROWS(OnlinePredictor(shared_predictor(), OnlineOptions{shared_predictor().spec().dt}),
                  "gap limit");

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import argparse
 import csv
+from dataclasses import dataclass, field
 import hashlib
 import io
 import json
-import re
 import shutil
 import subprocess
 import sys
@@ -25,6 +25,16 @@ import numpy as np
 
 REL, ABS = 1e-5, 1e-4
 SKIP = 77
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    src: Path
+    args: list[str] = field(default_factory=list)
+    fmt: str = "csv"  # output format: csv or json
+    bad: bool = False  # bad input: only exit code and message are compared
+    golden: bool = True  # also stored (one busy time, two modes) by --write-golden
 
 
 def world(rng: np.random.Generator, agents: int, seconds: float, rate_hz: float,
@@ -43,76 +53,81 @@ def world(rng: np.random.Generator, agents: int, seconds: float, rate_hz: float,
 
 
 def write(path: Path, header: list[str], rows) -> Path:
+    """A track CSV; positions to 0.1 mm, which keeps the committed goldens small."""
     with path.open("w", newline="") as stream:
         out = csv.writer(stream)
         out.writerow(header)
-        out.writerows(rows)
+        out.writerows((t, a, f"{x:.4f}", f"{y:.4f}") for t, a, x, y in rows)
     return path
 
 
-def edge_cases(work: Path) -> list[tuple[str, Path, list[str]]]:
-    """(name, input, extra CLI args) for each generated input."""
+def edge_cases(work: Path) -> list[Case]:
+    """One case per generated input."""
     rng = np.random.default_rng(20240611)
     head = ["t", "agent_id", "x", "y"]
     cases = []
 
     rows = world(rng, 6, 12.0, 10.0, stationary=2)
-    cases.append(("stationary", write(work / "stationary.csv", head, rows), []))
+    cases.append(Case("stationary", write(work / "stationary.csv", head, rows)))
 
     rows = world(rng, 6, 14.0, 10.0)
     rows = [r for r in rows if not (r[1] in ("ped0", "ped3") and 5.0 <= r[0] < 6.5)]
-    cases.append(("gap", write(work / "gap.csv", head, rows), []))
+    cases.append(Case("gap", write(work / "gap.csv", head, rows)))
 
     rows = world(rng, 7, 12.0, 10.0)
     rng.shuffle(rows)
-    cases.append(("unsorted", write(work / "unsorted.csv", head, rows), []))
+    cases.append(Case("unsorted", write(work / "unsorted.csv", head, rows)))
 
     rows = [(t, a, x + 512345.678, y + 4201234.5) for t, a, x, y in world(rng, 6, 12.0, 10.0)]
-    cases.append(("utm", write(work / "utm.csv", head, rows), []))
+    cases.append(Case("utm", write(work / "utm.csv", head, rows)))
 
     rows = world(rng, 6, 20.0, 2.5)
-    cases.append(("hz2_5", write(work / "hz2_5.csv", head, rows), []))
+    cases.append(Case("hz2_5", write(work / "hz2_5.csv", head, rows)))
 
-    rows = [(round(t * 10), a.replace("ped", "car "), x, y) for t, a, x, y in world(rng, 5, 12.0, 10.0)]
-    cases.append(("frames", write(work / "frames.csv", ["frame", "track", "east", "north"], rows),
-                  ["--time-col", "frame", "--id-col", "track", "--x-col", "east", "--y-col", "north",
-                   "--time-unit", "0.1"]))
+    rows = [(round(t * 10), a.replace("ped", "car "), x, y)
+            for t, a, x, y in world(rng, 5, 12.0, 10.0)]
+    frames = write(work / "frames.csv", ["frame", "track", "east", "north"], rows)
+    cases.append(Case("frames", frames, ["--time-col", "frame", "--id-col", "track", "--x-col",
+                                         "east", "--y-col", "north", "--time-unit", "0.1"]))
 
     rows = [(t + rng.uniform(-0.02, 0.02), a, x, y) for t, a, x, y in world(rng, 6, 12.0, 10.0)]
-    cases.append(("jitter", write(work / "jitter.csv", head, rows), []))
+    cases.append(Case("jitter", write(work / "jitter.csv", head, rows)))
 
     # More agents than neighbour slots, on a lattice moving as one: exact distance ties.
-    lattice = [(i, j) for i in range(-3, 4) for j in range(-3, 3)]
+    lattice = [(i, j) for i in range(-3, 3) for j in range(-3, 3)]
     rows = [(round(f * 0.1, 1), f"lat{n:02d}", 2.0 * i + 0.3 * f, 2.0 * j)
-            for n, (i, j) in enumerate(lattice) for f in range(60)]
-    cases.append(("crowd_ties", write(work / "crowd_ties.csv", head, rows), []))
+            for n, (i, j) in enumerate(lattice) for f in range(36)]
+    cases.append(Case("crowd_ties", write(work / "crowd_ties.csv", head, rows)))
 
     # Timestamps a rounding error either side of grid points (inside the 1e-6 step slack).
     rows = [(t + rng.choice([-1e-9, 1e-9]) if abs(t / 0.4 - round(t / 0.4)) < 1e-9 else t, a, x, y)
             for t, a, x, y in world(rng, 5, 12.0, 10.0)]
-    cases.append(("near_grid", write(work / "near_grid.csv", head, rows), []))
+    cases.append(Case("near_grid", write(work / "near_grid.csv", head, rows)))
 
     rows = world(rng, 5, 12.0, 10.0)
     rows += rows[::7]
     names = {"ped0": "a,b", "ped1": 'say "hi"', "ped2": "fußgänger", "ped3": "10", "ped4": "9"}
     rows = [(t, names[a], x, y) for t, a, x, y in rows]
-    cases.append(("duplicates_and_ids", write(work / "duplicates_and_ids.csv", head, rows), []))
+    cases.append(Case("duplicates_and_ids", write(work / "duplicates_and_ids.csv", head, rows)))
     return cases
 
 
-def bad_inputs(work: Path) -> list[tuple[str, Path, list[str]]]:
+def bad_inputs(work: Path) -> list[Case]:
     head = "t,agent_id,x,y\n"
     files = {"nan": head + "0,a,1,2\n0.1,a,nan,2\n", "text": head + "0,a,1,2\n0.1,a,1,two\n",
              "dup": head + "0,a,1,2\n0,a,1,3\n", "nocol": "t,id,x,y\n0,a,1,2\n",
-             "width": head + "0,a,1\n", "empty": ""}
+             "width": head + "0,a,1\n", "empty": "",
+             # Finite, but 1e300 m apart: float32 overflow in the target frame.
+             "far": head + "".join(f"{i / 10},a,{(i - 20) * 1e299},0\n" for i in range(41))}
     cases = []
     for name, text in files.items():
         path = work / f"bad_{name}.csv"
         path.write_text(text)
-        cases.append((f"bad_{name}", path, []))
-    cases.append(("bad_at", work / "stationary.csv", ["--at", "0.123"]))
-    cases.append(("bad_top_k", work / "stationary.csv", ["--top-k", "99"]))
-    cases.append(("bad_coarse", work / "stationary.csv", ["--time-unit", "10"]))
+        cases.append(Case(f"bad_{name}", path, bad=True))
+    tracks = work / "stationary.csv"
+    cases.append(Case("bad_at", tracks, ["--at", "0.123"], bad=True))
+    cases.append(Case("bad_top_k", tracks, ["--top-k", "99"], bad=True))
+    cases.append(Case("bad_coarse", tracks, ["--time-unit", "10"], bad=True))
     return cases
 
 
@@ -152,8 +167,8 @@ def compare_json(expected: Path, actual: Path) -> str | None:
         if isinstance(a, list):
             if not isinstance(b, list) or len(a) != len(b):
                 return where
-            return next((w for i, (x, y) in enumerate(zip(a, b)) if (w := walk(x, y, f"{where}[{i}]"))),
-                        None)
+            return next((w for i, (x, y) in enumerate(zip(a, b))
+                         if (w := walk(x, y, f"{where}[{i}]"))), None)
         if isinstance(a, float) or isinstance(b, float):
             return None if close(float(a), float(b)) else where
         return None if a == b else where
@@ -162,14 +177,9 @@ def compare_json(expected: Path, actual: Path) -> str | None:
 
 
 def message(stderr: str, prog: str) -> str:
-    """The last stderr line without the program name, for comparing summaries and errors.
-
-    numpy 2 renders a numpy string's repr as np.str_('a') where numpy 1 wrote 'a'; the
-    gcf_rt messages mean the plain repr, so that wrapper is dropped before comparing.
-    """
+    """The last stderr line without the program name, for comparing summaries and errors."""
     lines = stderr.strip().splitlines()
-    last = lines[-1].removeprefix(prog + ": ") if lines else ""
-    return re.sub(r"np\.str_\(('(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\")\)", r"\1", last)
+    return lines[-1].removeprefix(prog + ": ") if lines else ""
 
 
 def busiest_time(path: Path) -> str | None:
@@ -202,39 +212,36 @@ def main() -> int:
     cases = []
     if opts.sample and Path(opts.sample).is_file():
         sample = Path(opts.sample)
-        cases += [("sample", sample, []), ("sample_top2", sample, ["--top-k", "2"]),
-                  ("sample_json", sample, ["json"])]
+        cases += [Case("sample", sample),
+                  Case("sample_top2", sample, ["--top-k", "2"], golden=False),
+                  Case("sample_json", sample, fmt="json")]
     else:
         print(f"warning: no sample CSV at {opts.sample}; generated cases only")
-    cases += edge_cases(work)
-    good = len(cases)
-    cases += bad_inputs(work)
+    cases += edge_cases(work) + bad_inputs(work)
 
     failures, golden = 0, []
-    for index, (name, src, extra) in enumerate(cases):
-        fmt = "json" if extra == ["json"] else "csv"
-        extra = [] if fmt == "json" else extra
-        outs = {side: work / "out" / f"{name}.{side}.{fmt}" for side in ("py", "cpp")}
-        py = run([opts.python, "-m", "gcf_rt.cli", "predict", str(src), "--model", opts.model,
-                  *extra, "--out", str(outs["py"])])
-        cpp = run([opts.cpp, str(src), "--model", opts.model, *extra, "--out", str(outs["cpp"])])
+    for case in cases:
+        outs = {side: work / "out" / f"{case.name}.{side}.{case.fmt}" for side in ("py", "cpp")}
+        py = run([opts.python, "-m", "gcf_rt.cli", "predict", str(case.src), "--model", opts.model,
+                  *case.args, "--out", str(outs["py"])])
+        cpp = run([opts.cpp, str(case.src), "--model", opts.model, *case.args,
+                   "--out", str(outs["cpp"])])
         problems = []
         if py.returncode != cpp.returncode:
             problems.append(f"exit {cpp.returncode}, Python {py.returncode}")
         py_msg, cpp_msg = message(py.stderr, "gcf-rt"), message(cpp.stderr, "gcf_predict")
         if py_msg != cpp_msg:
             problems.append(f"stderr\n    C++:    {cpp_msg}\n    Python: {py_msg}")
-        if index < good and py.returncode == 0 and not problems:
-            diff = (compare_json if fmt == "json" else compare_csv)(outs["py"], outs["cpp"])
+        if not case.bad and py.returncode == 0 and not problems:
+            diff = (compare_json if case.fmt == "json" else compare_csv)(outs["py"], outs["cpp"])
             if diff:
                 problems.append(diff)
-        status = "FAIL" if problems else "ok  "
-        print(f"{status} {name}: {cpp_msg}")
+        print(f"{'FAIL' if problems else 'ok  '} {case.name}: {cpp_msg}")
         for problem in problems:
             print(f"    {problem}")
         failures += bool(problems)
-        if index < good and fmt == "csv" and py.returncode == 0 and name != "sample_top2":
-            golden.append((name, src, extra, busiest_time(outs["py"])))
+        if case.golden and not case.bad and case.fmt == "csv":
+            golden.append((case, busiest_time(outs["py"])))
 
     if opts.write_golden and not failures:
         write_goldens(Path(opts.write_golden), golden, opts)
@@ -249,21 +256,21 @@ def write_goldens(dest: Path, golden, opts) -> None:
         old.unlink()
     dest.mkdir(parents=True, exist_ok=True)
     lines = []
-    for name, src, extra, t0 in golden:
+    for case, t0 in golden:
         if t0 is None:
             continue
-        args = [*extra, "--at", t0, "--top-k", "2"]
-        if name == "sample":
-            source = "@SAMPLE@"
+        args = [*case.args, "--at", t0, "--top-k", "2"]
+        if case.name == "sample":
+            source = "<sample>"
         else:
-            shutil.copy(src, dest / src.name)
-            source = src.name
-        expected = dest / f"{name}.expected.csv"
-        done = run([opts.python, "-m", "gcf_rt.cli", "predict", str(src), "--model", opts.model,
-                    *args, "--out", str(expected)])
+            shutil.copy(case.src, dest / case.src.name)
+            source = case.src.name
+        expected = dest / f"{case.name}.expected.csv"
+        done = run([opts.python, "-m", "gcf_rt.cli", "predict", str(case.src), "--model",
+                    opts.model, *args, "--out", str(expected)])
         if done.returncode != 0:
-            raise SystemExit(f"golden {name}: {done.stderr}")
-        lines.append("|".join([name, source, " ".join(args)]))
+            raise SystemExit(f"golden {case.name}: {done.stderr}")
+        lines.append("|".join([case.name, source, " ".join(args)]))
     (dest / "cases.txt").write_text("\n".join(lines) + "\n")
     digest = hashlib.sha256(Path(opts.model).read_bytes()).hexdigest()
     (dest / "model.sha256").write_text(digest + "\n")

@@ -8,8 +8,6 @@
 #include <string>
 #include <vector>
 
-#include <unistd.h>
-
 #include "check.hpp"
 #include "gcf/predictor.hpp"
 #include "onnx_props.hpp"
@@ -30,10 +28,7 @@ const Predictor& shared_predictor() {
 }
 
 std::string temp_path(const std::string& name) {
-    const auto dir =
-        std::filesystem::temp_directory_path() / ("gcf_predictor_test_" + std::to_string(getpid()));
-    std::filesystem::create_directories(dir);
-    return (dir / name).string();
+    return (temp_dir() / name).string();
 }
 
 std::string with_props(const std::string& name, const std::map<std::string, std::string>& props) {
@@ -219,7 +214,7 @@ TEST(hostile_scenes_are_refused_not_crashed_on) {
 TEST(broken_model_files_are_refused) {
     CHECK_THROWS(Predictor("/nonexistent/model.onnx"),
                  "/nonexistent/model.onnx: no such model file");
-    CHECK_THROWS(Predictor(std::filesystem::temp_directory_path().string()), "no such model file");
+    CHECK_THROWS(Predictor(temp_dir().string()), "no such model file");  // a folder
     const std::string empty = temp_path("empty.onnx");
     std::ofstream(empty).close();
     CHECK_THROWS(Predictor{empty}, "cannot load ONNX model");

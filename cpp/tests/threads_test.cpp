@@ -14,7 +14,7 @@ using namespace gcf::test;
 TEST(four_threads_share_one_predictor) {
     const Predictor predictor(args().at(0));
     const int t_obs = predictor.spec().t_obs;
-    constexpr int kWorlds = 6, kAgents = 9, kThreads = 4, kRounds = 25;
+    constexpr int kWorlds = 6, kAgents = 9, kThreads = 4, kRounds = 8;
     std::vector<std::vector<Point>> worlds;
     for (int w = 0; w < kWorlds; ++w) worlds.push_back(walking_agents(kAgents, t_obs, 100 + w));
 

@@ -98,11 +98,7 @@ SceneSet synthetic(const SceneSpec& spec, int batch, int agents, unsigned seed) 
 SceneSet from_csv(const SceneSpec& spec, const std::string& path, int batch) {
     const GridTracks grid = resample(read_tracks_csv(path), spec.dt);
     std::vector<StepScenes> steps;
-    const StepRange range = scene_steps(grid, spec);
-    for (std::int64_t s = range.first; s <= range.last; ++s) {
-        StepScenes at = scenes_at(grid, spec, s);
-        if (!at.segments.empty()) steps.push_back(std::move(at));
-    }
+    for (const std::int64_t s : scene_steps(grid, spec)) steps.push_back(scenes_at(grid, spec, s));
     if (steps.empty()) throw Error("no agent has a full history", path);
     std::stable_sort(steps.begin(), steps.end(), [](const StepScenes& a, const StepScenes& b) {
         return a.segments.size() > b.segments.size();

@@ -24,6 +24,9 @@ using detail::py_repr;
 
 constexpr int kExitBadInput = 2;
 constexpr std::size_t kListedSkips = 8;  // skipped ids named in the summary before "..."
+// Scenes per block of steps: the Python Predictor's DEFAULT_MAX_BATCH, which is also the
+// default Options::max_batch that chunks each predict call.
+constexpr std::size_t kBlockScenes = 256;
 
 struct TrackPrediction {
     std::vector<std::int64_t> agent;  // per scene: agent code
@@ -65,7 +68,50 @@ std::vector<std::int64_t> short_history_agents(const GridTracks& grid, int t_obs
     return {codes.begin(), codes.end()};
 }
 
+// Scenes of consecutive steps, predicted in one call.
+class Block {
+public:
+    bool empty() const { return steps_.empty(); }
+    void add(StepScenes at) { steps_.push_back(std::move(at)); }
+
+    // Predicts every scene of the block into `result`, then empties the block.
+    void predict(const Predictor& predictor, const GridTracks& grid, int top_k,
+                 TrackPrediction& result) {
+        const SceneSpec& spec = predictor.spec();
+        const std::size_t t_obs = static_cast<std::size_t>(spec.t_obs);
+        const std::size_t first = result.predictions.size();
+        std::vector<Scene> scenes;
+        for (const StepScenes& at : steps_) {
+            const std::size_t n = at.segments.size();
+            for (std::size_t i = 0; i < n; ++i) {
+                scenes.push_back({at.windows.data() + i * t_obs, t_obs, at.windows.data(), n,
+                                  static_cast<std::ptrdiff_t>(i)});
+                result.agent.push_back(grid.agent[at.segments[i]]);
+                result.step.push_back(at.step);
+            }
+        }
+        result.predictions.resize(first + scenes.size());
+        try {
+            predictor.predict(scenes.data(), scenes.size(), result.predictions.data() + first,
+                              top_k);
+        } catch (const SceneError& err) {  // name the agent, as _require_finite does
+            const std::size_t row = first + err.scene();
+            throw Error(err.problem() + " for agent " +
+                        py_repr(grid.agent_names[result.agent[row]]) + " at t0 " +
+                        py_g(static_cast<double>(result.step[row]) * spec.dt) +
+                        " s; its track is probably corrupt");
+        }
+        steps_.clear();
+    }
+
+private:
+    std::vector<StepScenes> steps_;
+};
+
 // Predictor.predict_tracks: resample, then every scene at every step (or at `at_s` seconds).
+// Steps are grouped into blocks as _step_blocks does (a block starts where the running scene
+// count passes a multiple of kBlockScenes), so that onnxruntime sees the batches it sees in
+// Python and both print the same digits.
 TrackPrediction predict_tracks(const Predictor& predictor, const TrackTable& table,
                                std::optional<double> at_s, std::optional<int> top_k,
                                std::optional<double> dt_in) {
@@ -73,7 +119,8 @@ TrackPrediction predict_tracks(const Predictor& predictor, const TrackTable& tab
     const GridTracks grid = resample(table, spec.dt, dt_in);
     std::optional<std::int64_t> only;
     if (at_s) only = grid_step_of(*at_s, spec.dt);
-    const StepRange steps = only ? StepRange{*only, *only} : scene_steps(grid, spec);
+    const std::vector<std::int64_t> steps =
+        only ? std::vector<std::int64_t>{*only} : scene_steps(grid, spec);
     TrackPrediction result;
     if (top_k && *top_k < 1) {  // Predictor takes 0 for "the model's"; the CLI refuses it
         throw Error("top_k must be between 1 and the model's " + std::to_string(predictor.modes()) +
@@ -81,30 +128,27 @@ TrackPrediction predict_tracks(const Predictor& predictor, const TrackTable& tab
     }
     const int k = top_k.value_or(0);
     predictor.predict(nullptr, 0, nullptr, k);  // checks top_k even when nothing is predicted
-    for (std::int64_t step = steps.first; step <= steps.last; ++step) {
-        const StepScenes at = scenes_at(grid, spec, step);
-        const std::size_t n = at.segments.size();
-        if (n == 0) continue;
-        std::vector<Scene> scenes(n);
-        for (std::size_t i = 0; i < n; ++i) {
-            scenes[i] =
-                Scene{at.windows.data() + i * spec.t_obs, static_cast<std::size_t>(spec.t_obs),
-                      at.windows.data(), n, static_cast<std::ptrdiff_t>(i)};
-            result.agent.push_back(grid.agent[at.segments[i]]);
-            result.step.push_back(step);
+    Block block;
+    std::size_t scenes_before = 0, block_id = 0;
+    for (const std::int64_t step : steps) {
+        StepScenes at = scenes_at(grid, spec, step);
+        if (at.segments.empty()) continue;
+        if (!block.empty() && scenes_before / kBlockScenes != block_id) {
+            block.predict(predictor, grid, k, result);
         }
-        const std::size_t first = result.predictions.size();
-        result.predictions.resize(first + n);
-        predictor.predict(scenes.data(), n, result.predictions.data() + first, k);
+        block_id = scenes_before / kBlockScenes;
+        scenes_before += at.segments.size();
+        block.add(std::move(at));
     }
+    if (!block.empty()) block.predict(predictor, grid, k, result);
     result.skipped = short_history_agents(grid, spec.t_obs, only);
     return result;
 }
 
 // One line for stderr: what was read, predicted, skipped and dropped (cli._summary).
 std::string summary(const TrackTable& table, const TrackPrediction& result, const SceneSpec& spec,
-                    double time_unit, const std::string& time_col) {
-    const auto interval = table.median_interval();
+                    double time_unit, const std::string& time_col, std::optional<double> dt_in) {
+    const auto interval = dt_in ? dt_in : table.median_interval();
     const std::string sampled = interval ? ", sampled every " + py_g(*interval) + " s" : "";
     const std::set<std::int64_t> agents(result.agent.begin(), result.agent.end());
     const std::set<std::int64_t> times(result.step.begin(), result.step.end());
@@ -141,8 +185,8 @@ int run(const cli::CliOptions& opts) {
     } catch (const Error& err) {
         if (err.path() != table.source && err.field() != "at") throw;
         // Coarse sampling and an off-grid --at depend on how the time column was read.
-        throw Error(err.reason() + " (time column " + py_repr(opts.columns.time) + " read as " +
-                        py_g(opts.time_unit) + " s per unit; see --time-unit)",
+        throw Error(err.reason() + "; time column " + py_repr(opts.columns.time) + " read as " +
+                        py_g(opts.time_unit) + " s per unit (--time-unit)",
                     err.path(), err.line(), err.field());
     }
     // Output order: t0, then agent code, then mode, then step (scenes come in step order).
@@ -158,7 +202,8 @@ int run(const cli::CliOptions& opts) {
             {&table.agent_names[result.agent[i]], result.step[i], &result.predictions[i]});
     }
     cli::write_prediction(scenes, predictor.spec().dt, opts.time_unit, opts.out);
-    std::cerr << summary(table, result, predictor.spec(), opts.time_unit, opts.columns.time)
+    std::cerr << summary(table, result, predictor.spec(), opts.time_unit, opts.columns.time,
+                         opts.dt_in)
               << "\n";
     return 0;
 }

@@ -34,7 +34,6 @@ struct SceneSpec {
 
     void validate() const;  // throws gcf::Error, like SceneSpec.__post_init__
     int neighbor_slots() const { return target_as_neighbor ? n_max - 1 : n_max; }
-    int first_neighbor_slot() const { return target_as_neighbor ? 1 : 0; }
 };
 
 // ---- tracks.py ---------------------------------------------------------------------------------
@@ -45,8 +44,7 @@ inline constexpr double kGapTolerance = 0.01;
 // Grid snapping slack, in grid units, for times that are a rounding error off a grid point.
 inline constexpr double kGridEps = 1e-6;
 
-// Grid steps n with t_first <= n * dt <= t_last (up to kGridEps), inclusive; empty when last <
-// first.
+// Grid steps n with t_first <= n * dt <= t_last (up to kGridEps), inclusive.
 struct StepRange {
     std::int64_t first = 0;
     std::int64_t last = -1;
@@ -134,9 +132,9 @@ std::int64_t select_neighbors(const Point* target, const Point* candidates, std:
                               std::ptrdiff_t self_index, const SceneSpec& spec,
                               SelectionScratch& scratch, std::vector<std::int64_t>& chosen);
 
-// The grid steps build_scenes visits by default: from the first step any segment completes T_obs
-// points to the last step any segment covers.
-StepRange scene_steps(const GridTracks& tracks, const SceneSpec& spec);
+// The grid steps build_scenes visits by default, ascending: those where some segment has a full
+// window (only covered steps, however far apart in time the tracks lie).
+std::vector<std::int64_t> scene_steps(const GridTracks& tracks, const SceneSpec& spec);
 
 // All scenes whose last observation is grid step `step`. Candidates are the segments covering the
 // whole window (segment order); every candidate is also a target, so scene i is target windows
@@ -170,7 +168,7 @@ struct TargetFrame {
 
 // Model inputs of one scene (assemble + normalize): target [t_obs][2], neighbours
 // [n_max][t_obs][2] with the target in slot 0 when target_as_neighbor, then `chosen`, zero
-// padding; mask [n_max] (1 = real). Throws gcf::Error when a value does not fit float32.
+// padding; mask [n_max] (1 = real). Throws gcf::Error where float32 would overflow to inf.
 void assemble(const Point* target, const Point* candidates, const std::vector<std::int64_t>& chosen,
               const TargetFrame& frame, const SceneSpec& spec, float* target_out,
               float* neighbors_out, std::uint8_t* mask_out);

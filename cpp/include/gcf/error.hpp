@@ -2,6 +2,7 @@
 // gcf_rt/errors.py). what() is one line such as "tracks.csv:12: field 'x': not a number ('abc')".
 #pragma once
 
+#include <cstddef>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -24,6 +25,19 @@ private:
     std::optional<std::string> path_;
     std::optional<long long> line_;
     std::optional<std::string> field_;
+};
+
+// An Error about one scene of a predict call: what() is "scene <i>: <problem>", so that a caller
+// can name the agent behind scene i (as gcf_predict does).
+class SceneError : public Error {
+public:
+    SceneError(std::size_t scene, const std::string& problem);
+    std::size_t scene() const noexcept { return scene_; }
+    const std::string& problem() const noexcept { return problem_; }
+
+private:
+    std::size_t scene_;
+    std::string problem_;
 };
 
 }  // namespace gcf

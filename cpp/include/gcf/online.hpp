@@ -49,8 +49,8 @@ public:
     // Adds the frame at time t (seconds, strictly later than the previous frame): agents ids[i]
     // at world positions xy[i]. Returns the predictions at the newest complete grid step when
     // this frame completes a new one, and an empty result otherwise. The reference stays valid
-    // until the next call; its buffers are reused. Bad input throws gcf::Error; as in Python,
-    // the frame time is consumed before the positions are checked.
+    // until the next call; its buffers are reused. Bad input throws gcf::Error before any state
+    // changes.
     const StepPredictions& update(double t, const std::string* ids, const Point* xy,
                                   std::size_t count);
     const StepPredictions& update(double t, const std::vector<std::string>& ids,

@@ -27,7 +27,9 @@ struct Options {
     int max_batch = 256;          // larger batches are run in chunks of this many scenes
 };
 
-// One scene, as views into the caller's memory (nothing is copied or kept).
+// One scene, as views into the caller's memory (nothing is copied or kept). Candidates at equal
+// distance are taken in row order, so list them in the batch path's order (sorted agent ids) to
+// reproduce gcf_rt exactly.
 struct Scene {
     const Point* target = nullptr;     // [steps] points, oldest first, world frame (metres)
     std::size_t steps = 0;             // points per history; must equal the model's t_obs
