@@ -20,17 +20,29 @@ def int8_path(fp32_path: Path) -> Path:
     return fp32_path.with_name(fp32_path.stem + ".int8.onnx")
 
 
-def quantize(fp32_path: Path, metadata: ModelMetadata) -> Path:
-    """Dynamic int8 weights for MatMul/Gemm; written beside the fp32 file with its metadata.
+# Layers kept in fp32: the input embeddings and the output heads map metres and scores directly,
+# and int8 there cost the shipped synth model +2.8 % validation minFDE (+0.3 % without them).
+KEEP_FP32 = ("mode_embedding", "neighbor_embedding", "classifier", "regressor")
 
-    Per-channel weight scales: per-tensor scales cost the shipped synth model +2.9 % validation
-    minFDE, per-channel +1.4 %.
-    """
+
+def fp32_nodes(proto: onnx.ModelProto) -> list[str]:
+    """MatMul/Gemm nodes to leave unquantized: those of `KEEP_FP32`, and products of two
+    activations (attention scores and weighted values), whose dynamic scales are per batch."""
+    constants = {i.name for i in proto.graph.initializer} | {
+        o for n in proto.graph.node if n.op_type == "Constant" for o in n.output}
+    return [n.name for n in proto.graph.node if n.op_type in ("MatMul", "Gemm") and (
+        any(f"/{layer}/" in n.name for layer in KEEP_FP32) or n.input[1] not in constants)]
+
+
+def quantize(fp32_path: Path, metadata: ModelMetadata) -> Path:
+    """Dynamic int8 weights (per channel) for the weight MatMul/Gemm layers; written beside the
+    fp32 file with its metadata."""
     out = int8_path(fp32_path)
     with tempfile.TemporaryDirectory() as tmp:
         raw = Path(tmp) / "int8.onnx"
         quantize_dynamic(str(fp32_path), str(raw), weight_type=QuantType.QInt8,
-                         op_types_to_quantize=["MatMul", "Gemm"], per_channel=True)
+                         op_types_to_quantize=["MatMul", "Gemm"], per_channel=True,
+                         nodes_to_exclude=fp32_nodes(onnx.load(str(fp32_path))))
         proto = onnx.load(str(raw))
     attach_metadata(proto, replace(metadata, precision="int8"))
     write_model(proto, out)

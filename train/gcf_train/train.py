@@ -114,6 +114,12 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, show_progress: bool,
     if len(train_scenes) == 0 or len(val_scenes) == 0:
         raise GcfError(f"no scenes to train on (train {len(train_scenes)}, val "
                        f"{len(val_scenes)}); check the data section")
+    if world.is_main:
+        dropped = np.asarray(train_scenes.n_dropped)
+        print(f"{len(train_scenes)} training and {len(val_scenes)} validation scenes; "
+              f"{(dropped > 0).mean():.2%} of training scenes had more neighbours within "
+              f"{config.scene.radius:g} m than N_max={config.scene.n_max} slots (at most "
+              f"{dropped.max()} dropped)", flush=True)
     start_epoch, best, best_metrics = 0, float("inf"), {}
     last = out_dir / "last.pt"
     if resume and last.is_file():
