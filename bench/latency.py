@@ -192,8 +192,10 @@ def profile_ops(path: Path, feeds: dict, threads: int) -> list[dict]:
 
 
 def runtime_rss(path: Path, batch: int) -> float:
-    """Peak RSS (MiB) of a fresh process that only imports gcf_rt and predicts one batch."""
-    code = ("import resource, sys, numpy as np\n"
+    """Peak RSS (MiB) of a fresh process that only imports gcf_rt and predicts one batch.
+
+    VmHWM, not ru_maxrss: a forked child inherits the parent's ru_maxrss high-water mark."""
+    code = ("import sys\n"
             "sys.path.insert(0, sys.argv[3])\n"
             "from scenes import synthetic_world_scenes\n"
             "from gcf_rt.predictor import Predictor\n"
@@ -201,7 +203,8 @@ def runtime_rss(path: Path, batch: int) -> float:
             "t, c = synthetic_world_scenes(int(sys.argv[2]), p.metadata.t_obs, 24)\n"
             "p.predict(t, c)\n"
             "assert 'torch' not in sys.modules\n"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n")
+            "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
+            "print(int(hwm.split()[1]) / 1024)\n")
     out = subprocess.run([sys.executable, "-c", code, str(path), str(batch),
                           str(ROOT / "bench")], capture_output=True, text=True, check=True)
     return float(out.stdout.strip())
