@@ -346,7 +346,7 @@ def main() -> None:
 
 
 def print_summary(result: dict) -> None:
-    print(f"\nFLOPs/scene: " + ", ".join(f"{k} {v / 1e6:.1f} M" for k, v in
+    print("\nFLOPs/scene: " + ", ".join(f"{k} {v / 1e6:.1f} M" for k, v in
                                           result["flops_per_scene"].items()))
     for threads, g in result["gemm"].items():
         print(f"numpy GEMM, {threads} thread(s): {g['effective_gflops']:.0f} GFLOP/s "

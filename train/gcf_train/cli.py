@@ -126,11 +126,3 @@ def _register_export() -> None:
 
 
 _register_export()
-
-
-def main() -> None:  # pragma: no cover - console entry
-    app(prog_name="gcf")
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
