@@ -7,6 +7,8 @@ runs into ``bench/results/accuracy-<date>.json``.
 
     python bench/accuracy.py              # run what is missing, in priority order
     python bench/accuracy.py --summary    # only merge finished runs
+    python bench/accuracy.py --threads 1 --only eth zara2 hotel &   # two workers, disjoint data
+    python bench/accuracy.py --threads 1 --only univ zara1 synth
 """
 from __future__ import annotations
 
@@ -49,12 +51,15 @@ def plan() -> list[tuple[str, str, int, list[str]]]:
     return runs
 
 
-def run_one(data: str, variant: str, seed: int, overrides: list[str]) -> dict:
+def run_one(data: str, variant: str, seed: int, overrides: list[str],
+            threads: int | None) -> dict:
     name = f"{data}-{variant}-s{seed}"
     run_dir = RUNS / name
+    # Threads change speed, not the hyperparameters, so they stay out of ``overrides``.
+    thread_override = [f"train.threads={threads}"] if threads else []
     cmd = [sys.executable, "-m", "gcf_train", "train", "--config", str(ROOT / "configs" /
            f"{data}.toml"), "--variant", variant, "--out", str(run_dir), "--resume",
-           "--no-progress"] + [a for o in overrides for a in ("--set", o)]
+           "--no-progress"] + [a for o in overrides + thread_override for a in ("--set", o)]
     print("+", " ".join(cmd), flush=True)
     tic = time.time()
     subprocess.run(cmd, check=True, cwd=ROOT)
@@ -64,6 +69,7 @@ def run_one(data: str, variant: str, seed: int, overrides: list[str]) -> dict:
                     "--split", "test", "--json", str(eval_json)], check=True, cwd=ROOT)
     log = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     return {"data": data, "variant": variant, "seed": seed, "overrides": overrides,
+            "threads": threads,
             "epochs": len(log), "best_epoch": max(r["epoch"] for r in log if r["best"]),
             "wall_s_this_session": wall, "train_s": sum(r["train_s"] for r in log),
             "samples_per_s": sum(r["samples_per_s"] for r in log) / len(log),
@@ -140,6 +146,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--summary", action="store_true", help="only merge finished runs")
     parser.add_argument("--only", nargs="*", help="data names to run (default: all)")
+    parser.add_argument("--threads", type=int, help="torch threads per run (default: the "
+                        "config's); two workers at 1 thread each train ~1.5x faster on 2 cores "
+                        "than one at 2, so split the data names between two workers with --only")
     args = parser.parse_args()
     PER_RUN.mkdir(parents=True, exist_ok=True)
     if not args.summary:
@@ -148,7 +157,7 @@ def main() -> None:
             if target.exists() or (args.only and data not in args.only):
                 continue
             try:
-                result = run_one(data, variant, seed, overrides)
+                result = run_one(data, variant, seed, overrides, args.threads)
             except subprocess.CalledProcessError as err:  # keep going; a rerun resumes it
                 print(f"run {target.stem} failed ({err}); continuing", flush=True)
                 continue
