@@ -34,4 +34,4 @@ bench: install
 	$(PY) bench/latency.py
 
 accuracy: install
-	$(PY) bench/accuracy.py
+	$(PY) bench/accuracy.py --workers 2

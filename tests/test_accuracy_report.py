@@ -1,0 +1,48 @@
+"""The accuracy study's report: the relative changes and seed statistics quoted in bench/README.md."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "accuracy.py"
+
+
+@pytest.fixture(scope="module")
+def accuracy():
+    spec = importlib.util.spec_from_file_location("accuracy", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def fake_run(data: str, variant: str, seed: int, ade: float, fde: float) -> dict:
+    metrics = {"minADE": ade, "minFDE": fde, "MR-2": 0.1, "MR-3": 0.05, "CVaR-20": 2 * fde}
+    cv = {"minADE": 1.0, "minFDE": 2.0, "MR-2": 0.5, "MR-3": 0.3, "CVaR-20": 4.0}
+    return {"data": data, "variant": variant, "seed": seed, "epochs": 3, "best_epoch": 2,
+            "threads": 1, "epoch_samples_per_s": [100.0, 300.0, 200.0],
+            "test": {variant: metrics, "cv": cv}}
+
+
+def test_change_against_base_per_scene_and_average(accuracy):
+    runs = [fake_run("hotel", "base", 0, 0.20, 0.40), fake_run("hotel", "gcf", 0, 0.18, 0.30),
+            fake_run("zara1", "base", 0, 0.10, 0.20), fake_run("zara1", "gcf", 0, 0.11, 0.20)]
+    text = accuracy.report(runs)
+    gcf_row = next(line for line in text.splitlines() if line.startswith("| GCF |"))
+    # hotel -10 % / -25 %, zara1 +10 % / 0 %: average 0 % / -12.5 % over the two scenes.
+    assert "-10.0 % / -25.0 %" in gcf_row and "+10.0 % / +0.0 %" in gcf_row
+    assert "+0.0 % / -12.5 % (2 scenes)" in gcf_row
+    ours = next(line for line in text.splitlines() if line.startswith("| GCF (ours) |"))
+    assert ours.endswith("|  |"), "no ETH/UCY average until all five scenes are in"
+    assert "| hotel | GCF | 0.180 | 0.300 | 0.100 | 0.050 | 0.600 | 2/3 | 200 (1) |" in text
+
+
+def test_synthetic_change_is_paired_by_seed(accuracy):
+    base_fde, gcf_fde = (1.0, 2.0, 1.0), (0.9, 1.8, 0.95)  # -10 %, -10 %, -5 %
+    runs = [fake_run("synth", "base", s, 1.0, f) for s, f in enumerate(base_fde)]
+    runs += [fake_run("synth", "gcf", s, 0.5, f) for s, f in enumerate(gcf_fde)]
+    row = next(line for line in accuracy.report(runs).splitlines()
+               if line.startswith("| GCF | 3 |"))
+    assert "0.500 ± 0.000" in row and "1.217 ± 0.506" in row
+    assert row.endswith("| -50.0 ± 0.0 % | -8.3 ± 2.9 % |")
