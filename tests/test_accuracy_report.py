@@ -46,3 +46,15 @@ def test_synthetic_change_is_paired_by_seed(accuracy):
                if line.startswith("| GCF | 3 |"))
     assert "0.500 ± 0.000" in row and "1.217 ± 0.506" in row
     assert row.endswith("| -50.0 ± 0.0 % | -8.3 ± 2.9 % |")
+
+
+def test_summary_replaces_only_the_generated_block(accuracy, tmp_path, monkeypatch):
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{accuracy.START}\nstale table\n{accuracy.END}\nclosing words\n")
+    monkeypatch.setattr(accuracy, "README", readme)
+    accuracy.embed_in_readme("| fresh | table |\n", "accuracy-x.md")
+    accuracy.embed_in_readme("| fresher | table |\n", "accuracy-y.md")  # idempotent on reruns
+    text = readme.read_text()
+    assert text.startswith("intro\n") and text.endswith(f"{accuracy.END}\nclosing words\n")
+    assert "| fresher | table |" in text and "fresh |" not in text.replace("fresher", "")
+    assert "stale" not in text and "accuracy-y.md" in text
