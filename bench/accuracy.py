@@ -226,12 +226,14 @@ def detail_table(cells: Cells, runs: list[dict]) -> list[str]:
 def synth_table(cells: Cells) -> list[str]:
     """Mean ± std over training seeds, and the change against Base paired by seed."""
     lines = ["| model | seeds | " + " | ".join(METRICS) + " | vs Base minADE | vs Base minFDE |",
-             "|---" * (len(METRICS) + 5) + "|"]
+             "|---" * (len(METRICS) + 4) + "|"]
     base = cells.get(("synth", "base"), {})
     for variant in VARIANTS + ("cv",):
         by_seed = cells.get(("synth", variant), {})
         if not by_seed:
             continue
+        if variant == "cv":  # the same test scenes for every seed: one deterministic value
+            by_seed = dict([next(iter(by_seed.items()))])
         row = [mean_std([m[k] for m in by_seed.values()], ".3f") for k in METRICS]
         if variant in ("base", "cv"):
             row += ["", ""]

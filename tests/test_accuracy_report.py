@@ -42,8 +42,11 @@ def test_synthetic_change_is_paired_by_seed(accuracy):
     base_fde, gcf_fde = (1.0, 2.0, 1.0), (0.9, 1.8, 0.95)  # -10 %, -10 %, -5 %
     runs = [fake_run("synth", "base", s, 1.0, f) for s, f in enumerate(base_fde)]
     runs += [fake_run("synth", "gcf", s, 0.5, f) for s, f in enumerate(gcf_fde)]
-    row = next(line for line in accuracy.report(runs).splitlines()
-               if line.startswith("| GCF | 3 |"))
+    lines = accuracy.report(runs).splitlines()
+    row = next(line for line in lines if line.startswith("| GCF | 3 |"))
+    header = lines.index(next(line for line in lines if line.startswith("| model | seeds |")))
+    assert lines[header].count("|") == lines[header + 1].count("|") == row.count("|")
+    assert any(line.startswith("| constant velocity | 1 | 1.000 | 2.000 |") for line in lines)
     assert "0.500 ± 0.000" in row and "1.217 ± 0.506" in row
     assert row.endswith("| -50.0 ± 0.0 % | -8.3 ± 2.9 % |")
 
