@@ -48,8 +48,10 @@ def plan() -> list[tuple[str, str, int, list[str]]]:
     for scene in ("zara1", "hotel"):
         runs += [(scene, v, 0, [f"train.epochs={ETH_EPOCHS}"]) for v in ("g-mae", "g-hid")]
     for seed in SYNTH_SEEDS:
+        # Slowest first (K x K self-attention at K=100: about 2x the MAE variants), so that
+        # parallel workers finish together.
         runs += [("synth", v, seed, [f"train.epochs={SYNTH_EPOCHS}", f"train.seed={seed}"])
-                 for v in VARIANTS]
+                 for v in ("base", "g-hid", "gcf", "g-mae")]
     for scene in ("eth", "univ", "zara2"):
         runs += [(scene, v, 0, [f"train.epochs={ETH_EPOCHS}"]) for v in ("g-mae", "g-hid")]
     return runs
