@@ -57,8 +57,12 @@ def plan() -> list[tuple[str, str, int, list[str]]]:
     return runs
 
 
+def run_name(data: str, variant: str, seed: int) -> str:
+    return f"{data}-{variant}-s{seed}"
+
+
 def run_one(data: str, variant: str, seed: int, overrides: list[str], threads: int) -> dict:
-    name = f"{data}-{variant}-s{seed}"
+    name = run_name(data, variant, seed)
     run_dir = RUNS / name
     # Threads change speed, not the hyperparameters, so they stay out of ``overrides``.
     thread_override = [f"train.threads={threads}"]
@@ -290,7 +294,7 @@ def plot_curves(runs: list[dict]) -> list[Path]:
 
 def run_and_record(job: tuple[str, str, int, list[str]], threads: int) -> str:
     data, variant, seed, overrides = job
-    target = PER_RUN / f"{data}-{variant}-s{seed}.json"
+    target = PER_RUN / f"{run_name(data, variant, seed)}.json"
     try:
         result = run_one(data, variant, seed, overrides, threads)
     except subprocess.CalledProcessError as err:  # keep going; a rerun resumes it
@@ -305,6 +309,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--summary", action="store_true", help="only merge finished runs")
     parser.add_argument("--only", nargs="*", help="data names to run (default: all)")
+    parser.add_argument("--runs", nargs="*", help="run names to run, e.g. synth-gcf-s2 "
+                        "(default: all)")
     parser.add_argument("--workers", type=int, default=1, help="runs trained at the same time")
     parser.add_argument("--threads", type=int, help="torch threads per run (default: the "
                         "cores divided among the workers)")
@@ -312,8 +318,9 @@ def main() -> None:
     PER_RUN.mkdir(parents=True, exist_ok=True)
     threads = args.threads or max(1, len(os.sched_getaffinity(0)) // args.workers)
     if not args.summary:
-        jobs = [job for job in plan() if not (PER_RUN / f"{job[0]}-{job[1]}-s{job[2]}.json")
-                .exists() and (not args.only or job[0] in args.only)]
+        jobs = [job for job in plan() if not (PER_RUN / f"{run_name(*job[:3])}.json").exists()
+                and (not args.only or job[0] in args.only)
+                and (not args.runs or run_name(*job[:3]) in args.runs)]
         print(f"{len(jobs)} runs to go, {args.workers} at a time, {threads} thread(s) each",
               flush=True)
         with ThreadPoolExecutor(args.workers) as pool:  # threads only wait on subprocesses
