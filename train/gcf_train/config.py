@@ -13,6 +13,10 @@ from typing import Any, Mapping
 
 from gcf_rt.errors import GcfError
 from gcf_rt.spec import SceneSpec
+from gcf_train.modules.hid import HID_CONTEXT_NORMS
+from gcf_train.modules.mae import MAE_ATTENTION_FORMS
+
+LR_SCHEDULES = ("constant", "cosine", "step")
 
 # Paper variants as switches of the one model (section 3.3).
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -69,6 +73,12 @@ class ModelConfig:
     lambda_max: float = 1.0
     # Gate of eq. (17): one scalar per mode ("scalar") or one per channel ("vector").
     gate: str = "scalar"
+    # Defaults of keys added after the first release reproduce the models trained before them;
+    # the presets under configs/ carry the values chosen by validation (README, "Choices").
+    # Reading of eqs. (9)-(10): "literal" | "pairwise" | "dot" (modules/mae.py).
+    mae_attention: str = "literal"
+    # G^neig of eq. (13) as written ("none") or LayerNorm-ed onto c_k's scale ("layernorm").
+    hid_context_norm: str = "none"
 
     @property
     def variant(self) -> str:
@@ -86,13 +96,50 @@ class LossConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
+    # The most epochs; with `patience` > 0 training stops earlier on a validation plateau.
     epochs: int = 30
     batch_size: int = 256
     lr: float = 1e-3
+    # Learning rate per step: "constant" | "cosine" (to lr * lr_min_ratio at `epochs`) | "step"
+    # (times lr_gamma every lr_step_epochs), after a linear warm-up over warmup_epochs.
+    lr_schedule: str = "constant"
+    warmup_epochs: float = 0.0
+    lr_min_ratio: float = 0.01
+    lr_step_epochs: int = 10
+    lr_gamma: float = 0.5
+    # Stop after this many epochs without a better validation minFDE (0: run every epoch).
+    patience: int = 0
+    # Scale augmentation (section 3.1.3): "uniform" on 1 +- scale_aug, or "normal" N(1, scale_aug^2).
     scale_aug: float = 0.05
+    scale_aug_dist: str = "uniform"
+    # Motion-mode bank (eq. 1): k-means over the training futures, each first smoothed by a
+    # centred moving average of mode_smoothing steps (1: none), plus, for each fraction f in
+    # mode_segments, its first f of the horizon stretched over the whole horizon (slower and
+    # stopping versions of the same path).
+    mode_smoothing: int = 1
+    mode_segments: list[float] = field(default_factory=list)
+    kmeans_seed: int = 0
     seed: int = 0
     threads: int = 2
-    kmeans_seed: int = 0
+    # bf16 autocast for the forward pass on CPU (AMX) or GPU; weights and optimizer stay fp32.
+    precision: str = "fp32"
+    # "cpu" | "cuda" | "auto" (cuda when available); each torchrun rank takes its LOCAL_RANK GPU.
+    device: str = "cpu"
+
+    def check(self) -> None:
+        """Refuse values that mean nothing, naming the key."""
+        bounds = {"epochs": self.epochs >= 1, "batch_size": self.batch_size >= 1,
+                  "lr": self.lr > 0, "warmup_epochs": self.warmup_epochs >= 0,
+                  "lr_min_ratio": 0 <= self.lr_min_ratio <= 1,
+                  "lr_step_epochs": self.lr_step_epochs >= 1, "lr_gamma": 0 < self.lr_gamma <= 1,
+                  "patience": self.patience >= 0, "scale_aug": 0 <= self.scale_aug < 1,
+                  "threads": self.threads >= 1,
+                  # an even window has no centre, so it would shift the smoothed path in time
+                  "mode_smoothing": self.mode_smoothing >= 1 and self.mode_smoothing % 2 == 1,
+                  "mode_segments": all(0 < f < 1 for f in self.mode_segments)}
+        for key, ok in bounds.items():
+            if not ok:
+                raise GcfError(f"train.{key}={getattr(self, key)!r} is out of range")
 
 
 @dataclass(frozen=True)
@@ -111,6 +158,13 @@ class RunConfig:
         _check_choice("model.encoder", self.model.encoder, ("standard", "mae"))
         _check_choice("model.decoder", self.model.decoder, ("standard", "hid"))
         _check_choice("model.gate", self.model.gate, ("scalar", "vector"))
+        _check_choice("model.mae_attention", self.model.mae_attention, MAE_ATTENTION_FORMS)
+        _check_choice("model.hid_context_norm", self.model.hid_context_norm, HID_CONTEXT_NORMS)
+        _check_choice("train.lr_schedule", self.train.lr_schedule, LR_SCHEDULES)
+        _check_choice("train.scale_aug_dist", self.train.scale_aug_dist, ("uniform", "normal"))
+        _check_choice("train.precision", self.train.precision, ("fp32", "bf16"))
+        _check_choice("train.device", self.train.device, ("cpu", "cuda", "auto"))
+        self.train.check()
         _check_choice("loss.soft_label_distance", self.loss.soft_label_distance,
                       ("norm", "squared"))
         if not 1 <= self.model.top_k <= self.model.k_modes:

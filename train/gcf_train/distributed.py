@@ -13,6 +13,8 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
+from gcf_rt.errors import GcfError
+
 BACKENDS = ("auto", "gloo", "nccl")
 
 
@@ -31,15 +33,31 @@ class World:
         return self.size > 1
 
 
-def init_world(backend: str = "auto") -> World:
+def resolve_device(setting: str) -> torch.device:
+    """``train.device`` -> this process's device; a torchrun rank takes GPU LOCAL_RANK."""
+    cuda = torch.cuda.is_available()
+    if setting == "cuda" and not cuda:
+        raise GcfError("train.device='cuda' but torch sees no CUDA device (this torch build "
+                       f"{'has no CUDA' if torch.version.cuda is None else 'finds no GPU'}); "
+                       "use 'cpu' or 'auto'")
+    if setting == "cpu" or not cuda:
+        return torch.device("cpu")
+    index = int(os.environ.get("LOCAL_RANK", "0"))
+    if index >= torch.cuda.device_count():
+        raise GcfError(f"LOCAL_RANK {index} has no GPU: {torch.cuda.device_count()} visible")
+    torch.cuda.set_device(index)
+    return torch.device("cuda", index)
+
+
+def init_world(backend: str = "auto", device: torch.device = torch.device("cpu")) -> World:
     """Join the process group torchrun describes in the environment (or stay single)."""
     size = int(os.environ.get("WORLD_SIZE", "1"))
     if size == 1:
         return World()
     if backend not in BACKENDS:
-        raise ValueError(f"backend {backend!r} is not one of {BACKENDS}")
-    if backend == "auto":  # nccl needs a GPU per rank; gloo runs anywhere
-        backend = "nccl" if torch.cuda.is_available() else "gloo"
+        raise GcfError(f"backend {backend!r} is not one of {BACKENDS}")
+    if backend == "auto":  # nccl needs the model on a GPU per rank; gloo runs anywhere
+        backend = "nccl" if device.type == "cuda" else "gloo"
     if not dist.is_initialized():
         dist.init_process_group(backend=backend)
     return World(dist.get_rank(), dist.get_world_size(),
@@ -86,10 +104,13 @@ def replica_divergence(world: World, model: nn.Module) -> float:
     return float(diff)
 
 
-def wrap(world: World, model: nn.Module) -> nn.Module:
+def wrap(world: World, model: nn.Module, device: torch.device = torch.device("cpu")
+         ) -> nn.Module:
+    """DDP around a model that already lives on ``device`` (one GPU per rank under nccl)."""
     if not world.distributed:
         return model
-    return nn.parallel.DistributedDataParallel(model)
+    ids = [device.index] if device.type == "cuda" else None
+    return nn.parallel.DistributedDataParallel(model, device_ids=ids)
 
 
 def shard(world: World, index: np.ndarray) -> np.ndarray:
@@ -107,13 +128,18 @@ class EpochSampler:
 
     def __init__(self, n: int, batch_size: int, seed: int, world: World) -> None:
         if batch_size < world.size:
-            raise ValueError(f"batch size {batch_size} is smaller than the world size "
+            raise GcfError(f"batch size {batch_size} is smaller than the world size "
                              f"{world.size}")
         self.n, self.batch_size, self.seed, self.world = n, batch_size, seed, world
         self.rng = np.random.default_rng([seed, 0])
 
     def set_epoch(self, epoch: int) -> None:
         self.rng = np.random.default_rng([self.seed, epoch])
+
+    def __len__(self) -> int:
+        """Batches per epoch, as `__iter__` yields them."""
+        full, rest = divmod(self.n, self.batch_size)
+        return full + (rest >= self.world.size)
 
     def __iter__(self):
         order = self.rng.permutation(self.n)

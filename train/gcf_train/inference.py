@@ -14,13 +14,14 @@ def predict_normalized(model: GContextFormer, scenes: NormalizedScenes, top_k: i
     """Trajectories [B, k, T, 2] (target frame), probabilities [B, k], mode indices [B, k]."""
     was_training = model.training
     model.eval()
+    device = model.modes.device
     outs = []
     for lo in range(0, scenes.target_obs.shape[0], batch_size):
         hi = lo + batch_size
-        traj, prob, index, _ = model.predict(torch.from_numpy(scenes.target_obs[lo:hi]),
-                                             torch.from_numpy(scenes.neighbor_obs[lo:hi]),
-                                             torch.from_numpy(scenes.neighbor_mask[lo:hi]), top_k)
-        outs.append((traj.numpy(), prob.numpy(), index.numpy()))
+        inputs = (torch.from_numpy(a[lo:hi]).to(device) for a in
+                  (scenes.target_obs, scenes.neighbor_obs, scenes.neighbor_mask))
+        traj, prob, index, _ = model.predict(*inputs, top_k)
+        outs.append((traj.cpu().numpy(), prob.cpu().numpy(), index.cpu().numpy()))
     model.train(was_training)
     if not outs:
         t = model.spec.t_pred

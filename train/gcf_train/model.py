@@ -31,12 +31,17 @@ class GContextFormer(nn.Module):
         d, h, f, p = config.d_model, config.heads, config.ffn_mult, config.dropout
         self.register_buffer("modes", modes.float())
         self.mode_embedding = nn.Linear(2 * (spec.t_obs + spec.t_pred), d)  # eq. (5)
-        encoder = MotionAwareEncoderLayer if config.encoder == "mae" else SelfAttentionEncoderLayer
-        self.encoder = nn.ModuleList(encoder(d, h, f, p) for _ in range(config.encoder_layers))
+        if config.encoder == "mae":
+            layers = [MotionAwareEncoderLayer(d, h, f, p, config.mae_attention)
+                      for _ in range(config.encoder_layers)]
+        else:
+            layers = [SelfAttentionEncoderLayer(d, h, f, p) for _ in range(config.encoder_layers)]
+        self.encoder = nn.ModuleList(layers)
         self.neighbor_embedding = nn.Linear(2 * spec.t_obs, d)  # eq. (11)
         if config.decoder == "hid":
             layers = [HierarchicalInteractionLayer(d, h, f, p, config.lambda_min,
-                                                   config.lambda_max, config.gate)
+                                                   config.lambda_max, config.gate,
+                                                   config.hid_context_norm)
                       for _ in range(config.decoder_layers)]
         else:
             layers = [CrossAttentionDecoderLayer(d, h, f, p) for _ in range(config.decoder_layers)]

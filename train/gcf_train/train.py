@@ -1,4 +1,5 @@
-"""The training loop: Adam, scale augmentation, validation selection, atomic checkpoints.
+"""The training loop: Adam with a learning-rate schedule, scale augmentation, validation selection
+with early stopping, and atomic checkpoints.
 
 Runs as one process or as one rank of a torchrun world (see `distributed`); only rank 0 writes.
 """
@@ -6,7 +7,9 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -17,7 +20,7 @@ from gcf_rt.normalize import TargetFrame
 from gcf_rt.scene import Scenes, normalize
 from gcf_train import distributed as dist
 from gcf_train.checkpoint import load_checkpoint, save_checkpoint
-from gcf_train.config import RunConfig, with_updates
+from gcf_train.config import RunConfig, TrainConfig, with_updates
 from gcf_train.data.sources import load_split
 from gcf_train.inference import predict_normalized
 from gcf_train.losses.objective import GcfObjective
@@ -25,7 +28,8 @@ from gcf_train.losses.soft_label import mode_distances
 from gcf_train.metrics.min_ade import MinADE
 from gcf_train.metrics.min_fde import MinFDE
 from gcf_train.model import GContextFormer
-from gcf_train.modes import fit_motion_modes
+from gcf_train.modes import fit_motion_modes, mode_bank_futures
+from gcf_train.schedule import learning_rate
 
 
 def load_splits(config: RunConfig, world: dist.World) -> tuple[Scenes, Scenes]:
@@ -43,6 +47,14 @@ def normalized_futures(scenes: Scenes) -> np.ndarray:
     return TargetFrame.fit(scenes.target_obs).forward(scenes.target_future).astype(np.float32)
 
 
+def motion_modes(scenes: Scenes, config: RunConfig) -> np.ndarray:
+    """The K modes of a new run, from the training futures and the bank options."""
+    train = config.train
+    futures = mode_bank_futures(normalized_futures(scenes), train.mode_smoothing,
+                                train.mode_segments)
+    return fit_motion_modes(futures, config.model.k_modes, train.kmeans_seed)
+
+
 def validate(model: GContextFormer, val: Scenes, top_k: int,
              world: dist.World) -> dict[str, float]:
     """minADE/minFDE@top_k on the validation split (target frame = world metres, rigid);
@@ -55,30 +67,83 @@ def validate(model: GContextFormer, val: Scenes, top_k: int,
     return {"minADE": ade / count, "minFDE": fde / count}
 
 
-def batch_tensors(scenes: Scenes, index: np.ndarray, scale: np.ndarray) -> list[torch.Tensor]:
-    """Normalised, scale-augmented (section 3.1.3: 1 +- scale_aug) tensors of some scenes."""
+def augmentation_scales(train: TrainConfig, rng: np.random.Generator, n: int) -> np.ndarray:
+    """One scale per scene (section 3.1.3): uniform on 1 +- scale_aug, or N(1, scale_aug^2)."""
+    if train.scale_aug_dist == "normal":
+        return rng.normal(1.0, train.scale_aug, n)
+    return 1.0 + rng.uniform(-train.scale_aug, train.scale_aug, n)
+
+
+def batch_tensors(scenes: Scenes, index: np.ndarray, scale: np.ndarray,
+                  device: torch.device) -> list[torch.Tensor]:
+    """Normalised, scale-augmented tensors of some scenes, on ``device``."""
     norm = normalize(scenes.take(index))
     s = scale.astype(np.float32)
-    return [torch.from_numpy(a) for a in (norm.target_obs * s[:, None, None],
-                                          norm.neighbor_obs * s[:, None, None, None],
-                                          norm.neighbor_mask,
-                                          norm.target_future * s[:, None, None])]
+    return [torch.from_numpy(a).to(device) for a in (norm.target_obs * s[:, None, None],
+                                                     norm.neighbor_obs * s[:, None, None, None],
+                                                     norm.neighbor_mask,
+                                                     norm.target_future * s[:, None, None])]
 
 
-def _train_epoch(model, core: GContextFormer, objective, optimizer, data: Scenes,
-                 config: RunConfig, sampler: dist.EpochSampler, world: dist.World,
-                 on_batch) -> dict[str, float]:
+@dataclass
+class RunState:
+    """What a run carries from epoch to epoch, and what resuming restores."""
+
+    core: GContextFormer
+    optimizer: torch.optim.Optimizer
+    start_epoch: int = 0
+    best: float = float("inf")
+    best_epoch: int = -1
+    best_metrics: dict[str, float] | None = None
+
+    def stalled(self, epoch: int, patience: int) -> bool:
+        """Early stopping before ``epoch`` (0-based): the ``patience`` epochs after the best one
+        brought nothing better (never with patience 0)."""
+        return patience > 0 and self.best_epoch >= 0 and epoch - 1 - self.best_epoch >= patience
+
+
+def _start(config: RunConfig, out_dir: Path, resume: bool, train_scenes: Scenes,
+           world: dist.World, device: torch.device) -> RunState:
+    """A new run (motion modes, fresh model and optimizer) or the state of OUT/last.pt."""
+    last = out_dir / "last.pt"
+    if resume and last.is_file():
+        saved = load_checkpoint(last)
+        # Only the epoch budget may grow on resume; anything else would mix two experiments.
+        if with_updates(saved.config, train={"epochs": config.train.epochs}) != config:
+            raise GcfError("--resume with a different config than the run's last.pt "
+                           "(only train.epochs may change)", path=str(last))
+        core = saved.model.to(device)
+        optimizer = torch.optim.Adam(core.parameters(), lr=config.train.lr)
+        optimizer.load_state_dict(saved.raw["optimizer"])
+        return RunState(core, optimizer, saved.epoch + 1, saved.raw["best_val_minFDE"],
+                        saved.raw.get("best_epoch", saved.epoch), saved.raw["best_val_metrics"])
+    shape = (config.model.k_modes, config.scene.t_pred, 2)
+    modes = motion_modes(train_scenes, config) if world.is_main else None
+    modes = dist.broadcast_modes(world, modes, shape)
+    core = GContextFormer(config.model, config.scene, torch.from_numpy(modes)).to(device)
+    if world.is_main:
+        (out_dir / "metrics.jsonl").write_text("")
+    return RunState(core, torch.optim.Adam(core.parameters(), lr=config.train.lr))
+
+
+def _train_epoch(model, state: RunState, objective, data: Scenes, config: RunConfig, epoch: int,
+                 sampler: dist.EpochSampler, world: dist.World, device: torch.device,
+                 on_batch: Callable[[int, float], None]) -> dict[str, float]:
     model.train()
+    core, optimizer = state.core, state.optimizer
     sums = np.zeros(3)
-    seen = 0
-    for batch in sampler:
-        scale = 1.0 + sampler.rng.uniform(-config.train.scale_aug, config.train.scale_aug,
-                                          len(batch))
+    seen, n_batches = 0, len(sampler)
+    bf16 = config.train.precision == "bf16"
+    for step, batch in enumerate(sampler):
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(config.train, epoch + step / n_batches)
+        scale = augmentation_scales(config.train, sampler.rng, len(batch))
         mine = dist.shard(world, np.arange(len(batch)))
-        obs, nbr, mask, future = batch_tensors(data, batch[mine], scale[mine])
+        obs, nbr, mask, future = batch_tensors(data, batch[mine], scale[mine], device)
         distances = mode_distances(future, core.modes)
-        trajectory, scores = model(obs, nbr, mask, distances.argmin(-1))
-        parts = objective(trajectory, scores, future, distances)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+            trajectory, scores = model(obs, nbr, mask, distances.argmin(-1))
+        parts = objective(trajectory.float(), scores.float(), future, distances)
         # DDP averages gradients over ranks; weighting by shard size makes that the gradient of
         # the global batch's mean loss even when the shards differ by one scene.
         weight = len(mine) * world.size / len(batch)
@@ -92,19 +157,34 @@ def _train_epoch(model, core: GContextFormer, objective, optimizer, data: Scenes
     return dict(zip(("loss", "reg", "cls"), (t / max(count, 1) for t in totals)))
 
 
+def _save_epoch(out_dir: Path, state: RunState, config: RunConfig, epoch: int,
+                record: dict, improved: bool) -> None:
+    """Rank 0: append the epoch's record, write best.pt if it improved, and always last.pt."""
+    with open(out_dir / "metrics.jsonl", "a") as log:
+        log.write(json.dumps(record) + "\n")
+    summary = {"best_val_minFDE": state.best, "best_val_metrics": state.best_metrics,
+               "best_epoch": state.best_epoch}
+    val = {k[4:]: v for k, v in record.items() if k.startswith("val_")}
+    if improved:  # best.pt stays small: no optimizer state
+        save_checkpoint(out_dir / "best.pt", state.core, config, epoch, val, summary)
+    save_checkpoint(out_dir / "last.pt", state.core, config, epoch, val,
+                    {**summary, "optimizer": state.optimizer.state_dict()})
+
+
 def train(config: RunConfig, out_dir: Path, *, resume: bool = False, show_progress: bool = True,
           backend: str = "auto") -> dict[str, float]:
     """Train one model; returns the best validation metrics. Rank 0 writes best.pt, last.pt,
     config.json and metrics.jsonl in ``out_dir``; with ``resume`` it continues from last.pt."""
-    world = dist.init_world(backend)
+    device = dist.resolve_device(config.train.device)
+    world = dist.init_world(backend, device)
     try:
-        return _train(config, out_dir, resume, show_progress and world.is_main, world)
+        return _train(config, out_dir, resume, show_progress and world.is_main, world, device)
     finally:
         dist.close_world(world)
 
 
 def _train(config: RunConfig, out_dir: Path, resume: bool, show_progress: bool,
-           world: dist.World) -> dict[str, float]:
+           world: dist.World, device: torch.device) -> dict[str, float]:
     torch.set_num_threads(max(1, config.train.threads // world.local_size))
     torch.manual_seed(config.train.seed)
     if world.is_main:
@@ -120,68 +200,48 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, show_progress: bool,
               f"{(dropped > 0).mean():.2%} of training scenes had more neighbours within "
               f"{config.scene.radius:g} m than N_max={config.scene.n_max} slots (at most "
               f"{dropped.max()} dropped)", flush=True)
-    start_epoch, best, best_metrics = 0, float("inf"), {}
-    last = out_dir / "last.pt"
-    if resume and last.is_file():
-        state = load_checkpoint(last)
-        # Only the epoch budget may grow on resume; anything else would mix two experiments.
-        if with_updates(state.config, train={"epochs": config.train.epochs}) != config:
-            raise GcfError("--resume with a different config than the run's last.pt "
-                           "(only train.epochs may change)", path=str(last))
-        core = state.model
-        optimizer = torch.optim.Adam(core.parameters(), lr=config.train.lr)
-        optimizer.load_state_dict(state.raw["optimizer"])
-        start_epoch = state.epoch + 1
-        best, best_metrics = state.raw["best_val_minFDE"], state.raw["best_val_metrics"]
-    else:
-        shape = (config.model.k_modes, config.scene.t_pred, 2)
-        modes = fit_motion_modes(normalized_futures(train_scenes), config.model.k_modes,
-                                 config.train.kmeans_seed) if world.is_main else None
-        modes = dist.broadcast_modes(world, modes, shape)
-        core = GContextFormer(config.model, config.scene, torch.from_numpy(modes))
-        optimizer = torch.optim.Adam(core.parameters(), lr=config.train.lr)
-        if world.is_main:
-            (out_dir / "metrics.jsonl").write_text("")
-    model = dist.wrap(world, core)
+    state = _start(config, out_dir, resume, train_scenes, world, device)
+    model = dist.wrap(world, state.core, device)
     objective = GcfObjective(config.loss)
-    n_train = len(train_scenes)
+    n_train, epochs, patience = len(train_scenes), config.train.epochs, config.train.patience
     sampler = dist.EpochSampler(n_train, config.train.batch_size, config.train.seed, world)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                   TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
                   TimeRemainingColumn(), TextColumn("{task.fields[status]}"),
                   disable=not show_progress) as progress:
-        task = progress.add_task("train", total=n_train * (config.train.epochs - start_epoch),
+        task = progress.add_task("train", total=n_train * (epochs - state.start_epoch),
                                  status="")
-        for epoch in range(start_epoch, config.train.epochs):
+        for epoch in range(state.start_epoch, epochs):
+            if state.stalled(epoch, patience):
+                if world.is_main:
+                    progress.console.print(f"early stop after epoch {epoch}: no better "
+                                           f"validation minFDE since epoch "
+                                           f"{state.best_epoch + 1}")
+                break
             # Seeded per epoch, so that a resumed run draws what an uninterrupted one would.
             sampler.set_epoch(epoch)
             torch.manual_seed(config.train.seed * 100003 + epoch + 7919 * world.rank)
             tic = time.perf_counter()
             losses = _train_epoch(
-                model, core, objective, optimizer, train_scenes, config, sampler, world,
+                model, state, objective, train_scenes, config, epoch, sampler, world, device,
                 lambda n, loss: progress.update(task, advance=n,
                                                 status=f"epoch {epoch + 1} loss {loss:.3f}"))
             train_s = time.perf_counter() - tic
-            val = validate(core, val_scenes, config.model.top_k, world)
-            divergence = dist.replica_divergence(world, core)
-            improved = val["minFDE"] < best
+            val = validate(state.core, val_scenes, config.model.top_k, world)
+            divergence = dist.replica_divergence(world, state.core)
+            improved = val["minFDE"] < state.best
             if improved:
-                best, best_metrics = val["minFDE"], val
+                state.best, state.best_epoch, state.best_metrics = val["minFDE"], epoch, val
             if world.is_main:
                 record = {"epoch": epoch + 1, **{f"train_{k}": v for k, v in losses.items()},
                           **{f"val_{k}": v for k, v in val.items()}, "train_s": train_s,
                           "samples_per_s": n_train / train_s, "world_size": world.size,
+                          "lr": state.optimizer.param_groups[0]["lr"],
                           "replica_max_abs_diff": divergence, "best": improved}
-                with open(out_dir / "metrics.jsonl", "a") as log:
-                    log.write(json.dumps(record) + "\n")
+                _save_epoch(out_dir, state, config, epoch, record, improved)
                 progress.console.print(
-                    f"epoch {epoch + 1}/{config.train.epochs}  loss {losses['loss']:.4f}  "
+                    f"epoch {epoch + 1}/{epochs}  loss {losses['loss']:.4f}  "
                     f"val minADE {val['minADE']:.3f}  minFDE {val['minFDE']:.3f}"
                     f"{'  *' if improved else ''}  ({n_train / train_s:.0f} samples/s)")
-                summary = {"best_val_minFDE": best, "best_val_metrics": best_metrics}
-                if improved:  # best.pt stays small: no optimizer state
-                    save_checkpoint(out_dir / "best.pt", core, config, epoch, val, summary)
-                save_checkpoint(last, core, config, epoch, val,
-                                {**summary, "optimizer": optimizer.state_dict()})
             dist.barrier(world)
-    return best_metrics
+    return state.best_metrics or {}

@@ -8,24 +8,31 @@ from gcf_train.layers.additive import additive_scores
 from gcf_train.layers.attention import MultiHeadAttention, masked_softmax, merge_heads, split_heads
 from gcf_train.layers.feedforward import FeedForward
 
+# G^neig as eq. (13) writes it ("none"), or through a LayerNorm onto c_k's scale ("layernorm").
+HID_CONTEXT_NORMS = ("none", "layernorm")
+
 
 class HierarchicalInteractionLayer(nn.Module):
     """Dual-path cross-attention from mode features to neighbour embeddings.
 
     Neighbour context (eqs. 13-14): ``beta = masked softmax_i(sum tanh(q_i + k_i) / sqrt(d_k))``
     per head, ``G^neig = sum_i beta_i N_i``. Enhancement (eq. 15): ``c^enh = c + lambda G^neig``,
-    ``lambda = l_min + (l_max - l_min) sigmoid(l_raw)``. Both paths use the same cross-attention
+    ``lambda = l_min + (l_max - l_min) sigmoid(l_raw)``. ``context_norm="layernorm"`` puts G^neig
+    through a LayerNorm first: G^neig is a convex mix of raw neighbour embeddings while c_k comes
+    out of a LayerNorm, so without it the shared context can swamp the mode. Both paths use the same cross-attention
     parameters (eqs. 12, 16). Gate (eq. 17) ``g = sigmoid(Linear(c))``, fusion (eq. 18), residual +
     LayerNorm (eq. 19), then the feed-forward block (expansion x2, section 3.1.3).
     """
 
     def __init__(self, d_model: int, heads: int, ffn_mult: int, dropout: float,
-                 lambda_min: float, lambda_max: float, gate: str) -> None:
+                 lambda_min: float, lambda_max: float, gate: str,
+                 context_norm: str = "none") -> None:
         super().__init__()
         self.heads = heads
         self.cross = MultiHeadAttention(d_model, heads, dropout)
         self.context_query = nn.Linear(d_model, d_model)
         self.context_key = nn.Linear(d_model, d_model)
+        self.context_norm = nn.LayerNorm(d_model) if context_norm == "layernorm" else nn.Identity()
         self.lambda_raw = nn.Parameter(torch.zeros(()))
         self.lambda_min, self.lambda_max = lambda_min, lambda_max
         self.gate = nn.Linear(d_model, 1 if gate == "scalar" else d_model)
@@ -46,8 +53,8 @@ class HierarchicalInteractionLayer(nn.Module):
         scores = additive_scores(split_heads(self.context_query(neighbors), h),
                                  split_heads(self.context_key(neighbors), h))
         beta = masked_softmax(scores, mask[:, None, :])  # [B, h, N]
-        context = merge_heads((beta.unsqueeze(-1) * split_heads(neighbors, h)).sum(
-            2, keepdim=True))  # eq. (13): [B, 1, d]
+        context = self.context_norm(merge_heads((beta.unsqueeze(-1) * split_heads(
+            neighbors, h)).sum(2, keepdim=True)))  # eq. (13): [B, 1, d]
         standard, standard_map = self.cross(modes, neighbors, mask)
         enhanced, enhanced_map = self.cross(modes + self.fusion_weight * context, neighbors, mask)
         gate = torch.sigmoid(self.gate(modes))

@@ -1,27 +1,38 @@
 """Motion-aware encoder layer (paper section 2.2, eqs. 6-10)."""
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
-from gcf_train.layers.additive import additive_scores
+from gcf_train.layers.additive import additive_scores, pairwise_additive_scores
 from gcf_train.layers.attention import merge_heads, split_heads
 from gcf_train.layers.feedforward import FeedForward
+
+# Readings of eqs. (9)-(10) (see the README's "Choices where the paper is ambiguous"):
+#   literal  - one score per mode, softmax over K, c_k = w_k (v_k + G): eqs. (9)-(10) as printed;
+#   pairwise - eq. (9)'s additive score for every pair (k, j), softmax over j,
+#              c_k = sum_j a_kj v_j + G: every mode sees the others and gets the same G (2.2.2);
+#   dot      - the pairwise reading with a dot product of the context-shifted q and k (eq. 8)
+#              instead of the additive score: the same intent at the cost of standard attention.
+MAE_ATTENTION_FORMS = ("literal", "pairwise", "dot")
 
 
 class MotionAwareEncoderLayer(nn.Module):
     """One MAE layer over the K mode tokens.
 
     Global context (eqs. 6-7): ``alpha = softmax_k(sum tanh(q^g_k + k^g_k) / sqrt(d_k))`` and
-    ``G = sum_k alpha_k v^g_k``, per head. Context-aware transformation (eqs. 8-10), read
-    literally with one weight per mode per head as in Fig. 8: ``q^ctx = q + G``, ``k^ctx = k + G``,
-    ``s_k = sum tanh(q^ctx_k + k^ctx_k) * q_k / sqrt(d_k)``, ``c_k = softmax_k(s)_k (v_k + G)``.
-    Heads are concatenated and projected, then residual + LayerNorm and a feed-forward block.
+    ``G = sum_k alpha_k v^g_k``, per head. Context-aware transformation (eq. 8):
+    ``q^ctx = q + G``, ``k^ctx = k + G``, then eqs. (9)-(10) in the reading ``attention`` names
+    (`MAE_ATTENTION_FORMS`). Heads are concatenated and projected, then residual + LayerNorm and a
+    feed-forward block.
     """
 
-    def __init__(self, d_model: int, heads: int, ffn_mult: int, dropout: float) -> None:
+    def __init__(self, d_model: int, heads: int, ffn_mult: int, dropout: float,
+                 attention: str = "literal") -> None:
         super().__init__()
-        self.heads = heads
+        self.heads, self.attention = heads, attention
         self.global_query = nn.Linear(d_model, d_model)
         self.global_key = nn.Linear(d_model, d_model)
         self.global_value = nn.Linear(d_model, d_model)
@@ -34,7 +45,8 @@ class MotionAwareEncoderLayer(nn.Module):
         self.ffn = FeedForward(d_model, ffn_mult, dropout)
 
     def forward(self, tokens: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """tokens [B, K, d] -> ([B, K, d], {"alpha": [B, h, K], "context_weight": [B, h, K]})."""
+        """tokens [B, K, d] -> ([B, K, d], maps): ``alpha`` [B, h, K] and, for the literal form,
+        ``context_weight`` [B, h, K], else ``context_attention`` [B, h, K, K] (rows sum to 1)."""
         h = self.heads
         alpha = torch.softmax(additive_scores(split_heads(self.global_query(tokens), h),
                                               split_heads(self.global_key(tokens), h)), dim=-1)
@@ -43,7 +55,17 @@ class MotionAwareEncoderLayer(nn.Module):
         q = split_heads(self.query(tokens), h)
         k = split_heads(self.key(tokens), h)
         v = split_heads(self.value(tokens), h)
-        weight = torch.softmax(additive_scores(q + context, k + context, weight=q), dim=-1)
-        mixed = weight.unsqueeze(-1) * (v + context)  # eq. (10)
+        if self.attention == "literal":
+            weight = torch.softmax(additive_scores(q + context, k + context, weight=q), dim=-1)
+            mixed = weight.unsqueeze(-1) * (v + context)  # eq. (10)
+            maps = {"context_weight": weight}
+        else:
+            if self.attention == "pairwise":
+                scores = pairwise_additive_scores(q + context, k + context, weight=q)
+            else:  # "dot"
+                scores = (q + context) @ (k + context).transpose(-1, -2) / math.sqrt(q.shape[-1])
+            weight = torch.softmax(scores, dim=-1)  # [B, h, K, K]
+            mixed = weight @ v + context  # sum_j a_kj (v_j + G), as rows sum to 1
+            maps = {"context_attention": weight}
         x = self.norm(tokens + self.dropout(self.out(merge_heads(mixed))))
-        return self.ffn(x), {"alpha": alpha, "context_weight": weight}
+        return self.ffn(x), {"alpha": alpha, **maps}
