@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import fields
+from pathlib import Path
 
 import numpy as np
 import onnx
@@ -19,6 +20,7 @@ from gcf_train.checkpoint import load_checkpoint
 from gcf_train.cli import app
 
 runner = CliRunner()
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
 @pytest.fixture(scope="module")
@@ -126,3 +128,31 @@ def test_read_metadata_refuses_a_foreign_model(tmp_path):
     onnx.save(onnx.helper.make_model(graph), str(path))
     with pytest.raises(GcfError, match="not a gcf export"):
         read_metadata(str(path))
+
+
+@pytest.mark.parametrize("form", ["pairwise", "dot"])
+def test_every_mae_form_exports_within_tolerance(form, tmp_path):
+    """The literal form is the smoke preset's; the pairwise readings export their K x K map."""
+    from gcf_train.config import load_config
+    from gcf_train.train import train
+
+    overrides = [f"model.mae_attention={form}", "model.hid_context_norm=layernorm"]
+    train(load_config(CONFIGS / "smoke.toml", overrides), tmp_path / "run",
+          show_progress=False)
+    out = tmp_path / "model.onnx"
+    result = export(load_checkpoint(tmp_path / "run" / "best.pt"), out, top_k=5,
+                    with_attention=True)
+    assert result.report.ok, result.report.lines()
+    session = ort.InferenceSession(str(out))
+    names = [o.name for o in session.get_outputs()]
+    assert "attn_encoder1_context_attention" in names and not any("context_weight" in n
+                                                                   for n in names)
+    meta = result.metadata
+    rng = np.random.default_rng(0)
+    outputs = dict(zip(names, session.run(None, {
+        "target_obs": rng.normal(size=(3, meta.t_obs, 2)).astype(np.float32),
+        "neighbor_obs": rng.normal(size=(3, meta.n_max, meta.t_obs, 2)).astype(np.float32),
+        "neighbor_mask": np.ones((3, meta.n_max), bool)})))
+    k_by_k = outputs["attn_encoder0_context_attention"]
+    assert k_by_k.shape == (3, 2, meta.k_modes, meta.k_modes)  # [B, heads, K, K]
+    np.testing.assert_allclose(k_by_k.sum(-1), 1.0, atol=1e-5)

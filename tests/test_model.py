@@ -6,10 +6,11 @@ import torch
 
 from gcf_rt.spec import SceneSpec
 from gcf_train.config import VARIANTS, ModelConfig
+from gcf_train.layers.additive import additive_scores, pairwise_additive_scores
 from gcf_train.layers.attention import masked_softmax
 from gcf_train.model import GContextFormer
-from gcf_train.modules.hid import HierarchicalInteractionLayer
-from gcf_train.modules.mae import MotionAwareEncoderLayer
+from gcf_train.modules.hid import HID_CONTEXT_NORMS, HierarchicalInteractionLayer
+from gcf_train.modules.mae import MAE_ATTENTION_FORMS, MotionAwareEncoderLayer
 
 SPEC = SceneSpec(n_max=6)
 B, K, D, H = 3, 12, 32, 4
@@ -37,6 +38,84 @@ def test_mae_layer_shapes_and_normalised_weights():
     for name in ("alpha", "context_weight"):  # one weight per mode per head (eqs. 7, 9-10)
         assert maps[name].shape == (B, H, K)
         torch.testing.assert_close(maps[name].sum(-1), torch.ones(B, H))
+
+
+@pytest.mark.parametrize("form", ["pairwise", "dot"])
+def test_pairwise_mae_forms_give_a_row_normalised_k_by_k_map(form):
+    layer = MotionAwareEncoderLayer(D, H, 2, 0.0, form)
+    out, maps = layer(torch.randn(B, K, D))
+    assert out.shape == (B, K, D) and "context_weight" not in maps
+    weight = maps["context_attention"]
+    assert weight.shape == (B, H, K, K) and bool((weight >= 0).all())
+    torch.testing.assert_close(weight.sum(-1), torch.ones(B, H, K))
+    assert maps["alpha"].shape == (B, H, K)
+
+
+def test_pairwise_additive_scores_are_eq9_for_every_pair():
+    q, k, w = (torch.randn(2, H, 5, 8) for _ in range(3))
+    scores = pairwise_additive_scores(q, k, w)
+    for i in range(5):
+        for j in range(5):  # the literal eq. (9) score of mode i against key j
+            expected = additive_scores(q[:, :, i:i + 1], k[:, :, j:j + 1], w[:, :, i:i + 1])
+            torch.testing.assert_close(scores[:, :, i, j], expected[:, :, 0])
+
+
+@pytest.mark.parametrize("form", ["pairwise", "dot"])
+def test_pairwise_forms_give_every_mode_the_same_global_context(form):
+    """c_k = sum_j a_kj v_j + G (section 2.2.2: identical guidance): with the value projection
+    zeroed, every mode's attention output is G, whatever its weights."""
+    layer = MotionAwareEncoderLayer(D, H, 2, 0.0, form)
+    captured = {}
+    layer.out.register_forward_hook(lambda _m, args, _o: captured.update(x=args[0]))
+    with torch.no_grad():
+        layer.value.weight.zero_()
+        layer.value.bias.zero_()
+        layer(torch.randn(B, K, D))
+    mixed = captured["x"]  # [B, K, d]: heads merged, before the output projection
+    torch.testing.assert_close(mixed, mixed[:, :1].expand_as(mixed))
+    assert mixed.abs().max() > 0
+
+
+def test_mae_forms_change_the_computation_not_the_parameters():
+    tokens = torch.randn(B, K, D)
+    outs, names = {}, {}
+    for form in MAE_ATTENTION_FORMS:
+        torch.manual_seed(0)
+        layer = MotionAwareEncoderLayer(D, H, 2, 0.0, form)
+        outs[form] = layer(tokens)[0]
+        names[form] = [n for n, _ in layer.named_parameters()]
+    assert names["literal"] == names["pairwise"] == names["dot"]
+    assert not torch.allclose(outs["literal"], outs["pairwise"])
+    assert not torch.allclose(outs["pairwise"], outs["dot"])
+
+
+@pytest.mark.parametrize("norm", HID_CONTEXT_NORMS)
+def test_hid_context_norm_keeps_masked_slots_at_zero(norm):
+    layer = HierarchicalInteractionLayer(D, H, 2, 0.0, 0.0, 1.0, "scalar", norm)
+    _, _, mask = inputs(mask_valid=2)
+    out, maps = layer(torch.randn(B, 5, D), torch.randn(B, SPEC.n_max, D), mask)
+    assert torch.isfinite(out).all()
+    for name in ("beta", "cross_standard", "cross_enhanced"):
+        assert torch.all(maps[name][..., 2:] == 0)
+
+
+def test_hid_layernorm_context_is_on_the_mode_scale():
+    """G^neig through a LayerNorm no longer grows with the neighbour embeddings' magnitude.
+    Embeddings 100x larger, with the context query/key weights 100x smaller (so beta is the
+    same), give the same normalised context; without the norm it would be 100x larger."""
+    torch.manual_seed(0)
+    layer = HierarchicalInteractionLayer(D, H, 2, 0.0, 0.0, 1.0, "scalar", "layernorm")
+    _, _, mask = inputs()
+    neighbors, modes = torch.randn(B, SPEC.n_max, D), torch.randn(B, 5, D)
+    shifts = []
+    layer.context_norm.register_forward_hook(lambda _m, _a, out: shifts.append(out))
+    with torch.no_grad():
+        layer(modes, neighbors, mask)
+        layer.context_query.weight.div_(100.0)
+        layer.context_key.weight.div_(100.0)
+        layer(modes, neighbors * 100.0, mask)
+    torch.testing.assert_close(shifts[0], shifts[1], atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(shifts[0].pow(2).mean(-1), torch.ones(B, 1), atol=1e-3, rtol=0)
 
 
 def test_hid_layer_shapes_gate_and_bounded_lambda():

@@ -1,0 +1,126 @@
+"""The training recipe's options: schedule, early stopping, mode bank, augmentation, precision,
+device, and the config checks that refuse values that mean nothing."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from gcf_rt.errors import GcfError
+from gcf_train import distributed as dist
+from gcf_train.config import TrainConfig, load_config
+from gcf_train.modes import mode_bank_futures, smooth, stretched_prefix
+from gcf_train.schedule import learning_rate
+from gcf_train.train import RunState, augmentation_scales, train
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def test_constant_schedule_with_linear_warm_up():
+    cfg = TrainConfig(lr=1e-3, warmup_epochs=2.0)
+    assert learning_rate(cfg, 0.0) == pytest.approx(1e-5)  # never a zero step
+    assert learning_rate(cfg, 1.0) == pytest.approx(5e-4)
+    assert learning_rate(cfg, 2.0) == learning_rate(cfg, 7.3) == pytest.approx(1e-3)
+
+
+def test_cosine_schedule_runs_from_lr_to_the_floor_at_the_budget():
+    cfg = TrainConfig(lr=1e-3, epochs=11, warmup_epochs=1.0, lr_schedule="cosine",
+                      lr_min_ratio=0.1)
+    assert learning_rate(cfg, 1.0) == pytest.approx(1e-3)
+    assert learning_rate(cfg, 6.0) == pytest.approx(1e-4 + 0.5 * 9e-4)  # half-way
+    assert learning_rate(cfg, 11.0) == pytest.approx(1e-4)
+    rates = [learning_rate(cfg, e) for e in np.linspace(1, 11, 41)]
+    assert all(a >= b for a, b in zip(rates, rates[1:]))
+
+
+def test_step_schedule_halves_every_step():
+    cfg = TrainConfig(lr=1e-3, lr_schedule="step", lr_step_epochs=4, lr_gamma=0.5)
+    assert [learning_rate(cfg, e) for e in (0, 3.9, 4, 8.5)] == pytest.approx(
+        [1e-3, 1e-3, 5e-4, 2.5e-4])
+
+
+def test_early_stopping_counts_epochs_after_the_best():
+    state = RunState(core=None, optimizer=None, best_epoch=3)  # 0-based epoch 3 was best
+    assert not state.stalled(5, patience=2)  # only epoch 4 has run since the best
+    assert state.stalled(6, patience=2)  # epochs 4 and 5 brought nothing better
+    assert not state.stalled(100, patience=0)
+    assert not RunState(core=None, optimizer=None).stalled(10, patience=1)  # nothing trained
+
+
+def test_smoothing_keeps_lines_and_length():
+    line = np.arange(1, 13, dtype=np.float64)[None, :, None] * np.array([1.0, 0.5])
+    assert smooth(line, 1) is line
+    smoothed = smooth(line, 5)
+    assert smoothed.shape == line.shape
+    np.testing.assert_allclose(smoothed[:, 2:-2], line[:, 2:-2])  # a line is its own average
+    jitter = line + np.array([0.0, 0.3])[None, None] * (-1) ** np.arange(12)[None, :, None]
+    assert np.abs(smooth(jitter, 3) - line)[:, 1:-1].max() < 0.11  # 0.3 -> 0.1
+
+
+def test_stretched_prefix_is_the_same_path_at_a_fraction_of_the_speed():
+    steps = np.arange(1, 13, dtype=np.float64)
+    walk = np.stack([steps * 1.2, np.zeros(12)], -1)[None]
+    half = stretched_prefix(walk, 0.5)
+    np.testing.assert_allclose(half[0, :, 0], steps * 0.6)
+    np.testing.assert_allclose(half[0, -1], walk[0, 5])  # ends where the 6th step was
+    bank = mode_bank_futures(np.repeat(walk, 4, 0), smoothing=3, segments=[0.25, 0.5])
+    assert bank.shape == (12, 12, 2)
+
+
+def test_normal_augmentation_has_the_configured_spread():
+    rng = np.random.default_rng(0)
+    normal = augmentation_scales(TrainConfig(scale_aug=0.05, scale_aug_dist="normal"), rng, 20000)
+    assert abs(normal.mean() - 1) < 2e-3 and abs(normal.std() - 0.05) < 2e-3
+    uniform = augmentation_scales(TrainConfig(scale_aug=0.05), rng, 20000)
+    assert uniform.min() >= 0.95 and uniform.max() <= 1.05
+
+
+@pytest.mark.parametrize("override, message", [
+    ("train.lr_schedule=linear", "train.lr_schedule='linear' is not one of"),
+    ("train.precision=fp16", "train.precision='fp16' is not one of"),
+    ("train.device=tpu", "train.device='tpu' is not one of"),
+    ("model.mae_attention=bilinear", "model.mae_attention='bilinear' is not one of"),
+    ("model.hid_context_norm=batchnorm", "is not one of"),
+    ("train.mode_smoothing=4", "train.mode_smoothing=4 is out of range"),
+    ("train.mode_segments=[0.5, 1.0]", "train.mode_segments=[0.5, 1.0] is out of range"),
+    ("train.patience=-1", "train.patience=-1 is out of range"),
+    ("train.lr_gamma=0", "train.lr_gamma=0 is out of range"),
+    ("train.warmup_epochs=-1.0", "train.warmup_epochs=-1.0 is out of range"),
+])
+def test_recipe_values_that_mean_nothing_are_refused(override, message):
+    with pytest.raises(GcfError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        load_config(CONFIGS / "smoke.toml", [override])
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
+def test_cuda_is_refused_clearly_without_a_gpu():
+    with pytest.raises(GcfError, match="train.device='cuda' but torch sees no CUDA device"):
+        dist.resolve_device("cuda")
+    assert dist.resolve_device("auto") == torch.device("cpu") == dist.resolve_device("cpu")
+
+
+def test_single_process_wrap_keeps_the_model_on_its_device():
+    model = torch.nn.Linear(2, 2)
+    assert dist.wrap(dist.World(), model, torch.device("cpu")) is model
+    assert dist.init_world("gloo", torch.device("cpu")) == dist.World()
+
+
+def test_bf16_run_with_a_schedule_and_early_stopping(tmp_path):
+    """bf16 autocast trains to a finite loss; the logged rate follows the cosine schedule; a
+    learning rate too small to move any weight never improves on epoch 1, so patience 1 stops
+    the run after epoch 2 of 5."""
+    overrides = ["train.epochs=5", "train.precision=bf16", "train.lr=1e-12",
+                 "train.lr_schedule=cosine", "train.patience=1", "model.mae_attention=dot",
+                 "model.hid_context_norm=layernorm", "train.mode_smoothing=3",
+                 "train.mode_segments=[0.5]"]
+    config = load_config(CONFIGS / "smoke.toml", overrides)
+    train(config, tmp_path, show_progress=False)
+    records = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in records] == [1, 2] and [r["best"] for r in records] == [True, False]
+    assert all(math.isfinite(r["train_loss"]) for r in records)
+    # the last step of epoch 2 lies between the schedule's values at epochs 1 and 2
+    assert learning_rate(config.train, 2.0) < records[1]["lr"] < learning_rate(config.train, 1.0)
