@@ -28,6 +28,7 @@ import onnxruntime as ort
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from gcf_rt.contract import model_feed
 from gcf_rt.predictor import Predictor
 from gcf_rt.scene import normalize
 
@@ -129,11 +130,6 @@ def ort_session(path: Path, threads: int, *, level=ort.GraphOptimizationLevel.OR
     return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
 
 
-def feeds_of(norm) -> dict[str, np.ndarray]:
-    return {"target_obs": norm.target_obs, "neighbor_obs": norm.neighbor_obs,
-            "neighbor_mask": norm.neighbor_mask}
-
-
 def run_cpp(model: Path, batch: int, threads: int) -> dict | None:
     """C++ `gcf::Predictor` end to end and its Run alone, from the CMake-built gcf_bench (as
     `make test-cpp` builds it); None when it has not been built. Spinning on, as in onnxruntime's
@@ -215,7 +211,7 @@ def build_models(tmp: Path) -> dict[str, dict]:
     from gcf_export.graph import InferenceGraph
     from gcf_export.quantize import quantize
     from gcf_export.writer import DEFAULT_OPSET, attach_metadata, trace_to_onnx, write_model
-    from gcf_rt.metadata import read_metadata
+    from gcf_rt.session import read_metadata
     from gcf_train.checkpoint import load_checkpoint
     from gcf_train.model import GContextFormer
 
@@ -245,7 +241,7 @@ def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None
         for batch in BATCHES:
             targets, candidates = synthetic_world_scenes(batch, meta.t_obs, 24, seed=batch)
             norm = normalize(predictors["fp32"].scenes_from_arrays(targets, candidates))
-            feeds = feeds_of(norm)
+            feeds = model_feed(norm)
             tensors = tuple(torch.from_numpy(feeds[k]) for k in feeds)
             min_iters = 50
 
@@ -312,7 +308,7 @@ def main() -> None:
             meta = m["meta"]
             targets, candidates = synthetic_world_scenes(64, meta.t_obs, 24)
             norm = normalize(Predictor(m["fp32"]).scenes_from_arrays(targets, candidates))
-            tensors = tuple(torch.from_numpy(a) for a in feeds_of(norm).values())
+            tensors = tuple(torch.from_numpy(a) for a in model_feed(norm).values())
             flops[name] = flops_per_scene(m["torch"], tensors, meta.top_k)
             load = []
             for _ in range(5):
@@ -325,7 +321,7 @@ def main() -> None:
         feeds_by_batch = {}
         for batch in (1, 64):
             t, c = synthetic_world_scenes(batch, gcf["meta"].t_obs, 24, seed=batch)
-            feeds_by_batch[batch] = feeds_of(normalize(Predictor(gcf["fp32"]).scenes_from_arrays(
+            feeds_by_batch[batch] = model_feed(normalize(Predictor(gcf["fp32"]).scenes_from_arrays(
                 t, c)))
         result["settings_sweep"] = settings_sweep(gcf["fp32"], feeds_by_batch,
                                                   0.2 if args.quick else 0.6)

@@ -12,9 +12,9 @@ import torch
 from typer.testing import CliRunner
 
 from gcf_export.export import export
-from gcf_export.graph import INPUTS, OUTPUTS
+from gcf_rt.contract import INPUT_NAMES, KEY_PREFIX, OUTPUT_NAMES, ModelMetadata
 from gcf_rt.errors import GcfError
-from gcf_rt.metadata import KEY_PREFIX, ModelMetadata, read_metadata
+from gcf_rt.session import read_metadata
 from gcf_train.checkpoint import load_checkpoint
 from gcf_train.cli import app
 
@@ -34,8 +34,8 @@ def test_graph_contract_names_dtypes_and_dynamic_batch(exported):
     onnx.checker.check_model(proto, full_check=True)
     assert not any(t.data_location == onnx.TensorProto.EXTERNAL for t in proto.graph.initializer)
     session = ort.InferenceSession(str(path))
-    assert [i.name for i in session.get_inputs()] == list(INPUTS)
-    assert [o.name for o in session.get_outputs()] == list(OUTPUTS)
+    assert [i.name for i in session.get_inputs()] == list(INPUT_NAMES)
+    assert [o.name for o in session.get_outputs()] == list(OUTPUT_NAMES)
     assert [i.type for i in session.get_inputs()] == ["tensor(float)", "tensor(float)",
                                                       "tensor(bool)"]
     meta = result.metadata
@@ -85,7 +85,7 @@ def test_with_attention_adds_named_maps(smoke_run, tmp_path):
     out = tmp_path / "attn.onnx"
     result = export(load_checkpoint(smoke_run / "best.pt"), out, top_k=5, with_attention=True)
     names = [o.name for o in ort.InferenceSession(str(out)).get_outputs()]
-    assert names[:3] == list(OUTPUTS) and result.metadata.with_attention
+    assert names[:3] == list(OUTPUT_NAMES) and result.metadata.with_attention
     assert {"attn_encoder0_alpha", "attn_encoder1_context_weight", "attn_decoder0_beta",
             "attn_decoder0_gate", "attn_decoder0_cross_standard",
             "attn_decoder0_cross_enhanced"} <= set(names)

@@ -13,7 +13,7 @@ from gcf_export.verify import VerifyReport, verify
 from gcf_export.writer import (DEFAULT_OPSET, attach_metadata, check_writable, trace_to_onnx,
                                write_model)
 from gcf_rt.errors import GcfError
-from gcf_rt.metadata import ModelMetadata
+from gcf_rt.contract import ModelMetadata, check_top_k
 from gcf_rt.scene import NormalizedScenes, normalize
 from gcf_train import __version__
 from gcf_train.checkpoint import Checkpoint
@@ -34,10 +34,9 @@ class ExportResult:
 
 def metadata_for(ckpt: Checkpoint, top_k: int, n_max: int, with_attention: bool
                  ) -> ModelMetadata:
-    spec = ckpt.spec
-    return ModelMetadata(
-        dt=spec.dt, t_obs=spec.t_obs, t_pred=spec.t_pred, k_modes=ckpt.config.model.k_modes,
-        top_k=top_k, n_max=n_max, radius=spec.radius, target_as_neighbor=spec.target_as_neighbor,
+    """The checkpoint's scene spec (with the export's N_max) and the model facts beyond it."""
+    return ModelMetadata.for_spec(
+        replace(ckpt.spec, n_max=n_max), k_modes=ckpt.config.model.k_modes, top_k=top_k,
         variant=ckpt.config.model.variant, data=ckpt.config.data.name,
         package_version=__version__, checkpoint_sha256=ckpt.sha256,
         with_attention=with_attention,
@@ -57,8 +56,7 @@ def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int 
            quantize: str | None = None) -> ExportResult:
     k_modes = ckpt.config.model.k_modes
     top_k = top_k or ckpt.config.model.top_k
-    if not 1 <= top_k <= k_modes:
-        raise GcfError(f"--top-k {top_k} must be between 1 and the model's K={k_modes}")
+    check_top_k(top_k, k_modes, "--top-k {top_k} must be between 1 and the model's K={limit}")
     n_max = n_max or ckpt.spec.n_max
     if n_max < (2 if ckpt.spec.target_as_neighbor else 1):
         raise GcfError(f"--n-max {n_max} leaves no neighbour slot")

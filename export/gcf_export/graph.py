@@ -4,11 +4,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from gcf_rt.contract import attention_output
 from gcf_train.model import GContextFormer
-
-INPUTS = ("target_obs", "neighbor_obs", "neighbor_mask")
-OUTPUTS = ("trajectories", "probabilities", "mode_indices")
-ATTENTION_PREFIX = "attn_"
 
 
 class InferenceGraph(nn.Module):
@@ -27,7 +24,7 @@ class InferenceGraph(nn.Module):
                  torch.ones(1, spec.n_max, dtype=torch.bool))
         with torch.inference_mode():
             maps = self.model.predict(*dummy, self.top_k)[3]
-        return [ATTENTION_PREFIX + name for name in maps]
+        return [attention_output(key) for key in maps]
 
     def forward(self, target_obs: torch.Tensor, neighbor_obs: torch.Tensor,
                 neighbor_mask: torch.Tensor):

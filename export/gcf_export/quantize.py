@@ -11,7 +11,7 @@ import onnxruntime as ort
 from onnxruntime.quantization import QuantType, quantize_dynamic
 
 from gcf_export.writer import attach_metadata, write_model
-from gcf_rt.metadata import ModelMetadata
+from gcf_rt.contract import PROBABILITIES, TRAJECTORIES, ModelMetadata, model_feed
 from gcf_rt.scene import NormalizedScenes
 from gcf_train.metrics import MinADE, MinFDE, compute_all
 
@@ -52,9 +52,7 @@ def quantize(fp32_path: Path, metadata: ModelMetadata) -> Path:
 def accuracy(path: Path, val: NormalizedScenes) -> dict[str, float]:
     """minADE/minFDE of an ONNX file on validation scenes (target frame = metres)."""
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    traj, prob = session.run(["trajectories", "probabilities"],
-                             {"target_obs": val.target_obs, "neighbor_obs": val.neighbor_obs,
-                              "neighbor_mask": val.neighbor_mask})
+    traj, prob = session.run([TRAJECTORIES, PROBABILITIES], model_feed(val))
     return compute_all({"minADE": MinADE(), "minFDE": MinFDE()}, traj, prob, val.target_future)
 
 

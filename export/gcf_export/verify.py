@@ -7,6 +7,7 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
+from gcf_rt.contract import INPUT_NAMES, OUTPUT_NAMES
 from gcf_rt.scene import NormalizedScenes
 from gcf_train.model import GContextFormer
 
@@ -95,8 +96,7 @@ def verify(model: GContextFormer, session: ort.InferenceSession, val: Normalized
         with torch.inference_mode():
             traj, prob, idx, _ = model.predict(torch.from_numpy(obs), torch.from_numpy(nbr),
                                                torch.from_numpy(mask), top_k)
-        ort_out = session.run(["trajectories", "probabilities", "mode_indices"],
-                              {"target_obs": obs, "neighbor_obs": nbr, "neighbor_mask": mask})
+        ort_out = session.run(list(OUTPUT_NAMES), dict(zip(INPUT_NAMES, (obs, nbr, mask))))
         for out in ort_out:
             if not np.all(np.isfinite(out)):
                 report.cases.append(CaseReport(name + " (non-finite)", len(obs), np.inf, np.inf,

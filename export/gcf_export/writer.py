@@ -9,21 +9,21 @@ from pathlib import Path
 import onnx
 import torch
 
-from gcf_export.graph import INPUTS, OUTPUTS, InferenceGraph, example_inputs
+from gcf_export.graph import InferenceGraph, example_inputs
+from gcf_rt.contract import INPUT_NAMES, OUTPUT_NAMES, ModelMetadata
 from gcf_rt.errors import GcfError
-from gcf_rt.metadata import ModelMetadata
 
 DEFAULT_OPSET = 18
 
 
 def trace_to_onnx(graph: InferenceGraph, opset: int) -> onnx.ModelProto:
     """Trace with a dynamic batch axis; the motion modes and weights become constants."""
-    outputs = list(OUTPUTS) + graph.attention_names()
-    dynamic = {name: {0: "batch"} for name in list(INPUTS) + outputs}
+    outputs = list(OUTPUT_NAMES) + graph.attention_names()
+    dynamic = {name: {0: "batch"} for name in list(INPUT_NAMES) + outputs}
     with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # tracer warnings about python values are expected
         path = Path(tmp) / "graph.onnx"
-        torch.onnx.export(graph, example_inputs(graph.model), str(path), input_names=list(INPUTS),
+        torch.onnx.export(graph, example_inputs(graph.model), str(path), input_names=list(INPUT_NAMES),
                           output_names=outputs, dynamic_axes=dynamic, opset_version=opset,
                           do_constant_folding=True, dynamo=False)
         return onnx.load(str(path), load_external_data=True)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gcf_rt import ColumnMap, read_tracks_csv
-from gcf_rt.metadata import read_metadata
+from gcf_rt.session import read_metadata
 from gcf_rt.output import CSV_HEADER, format_number
 
 from rt_helpers import invoke_cli, read_prediction_csv, run_cli, table_rows, write_csv

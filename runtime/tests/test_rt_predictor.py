@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from gcf_rt import GcfError, Predictor, build_scenes, resample, table_from_arrays
-from gcf_rt.metadata import read_metadata
+from gcf_rt.contract import ModelMetadata
 from gcf_rt.predictor import SHIPPED_MODEL
+from gcf_rt.session import read_metadata
 
 from rt_helpers import copy_with_metadata, model_props, moving
 
@@ -187,6 +188,26 @@ def test_models_without_gcf_metadata_are_refused(model_path, tmp_path, edit, mes
     with pytest.raises(GcfError, match=message) as err:
         Predictor(bad)
     assert err.value.path == str(bad)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda props: {**props, "gcf.top_k": "0"}, "top_k=0 must be between 1 and k_modes="),
+    (lambda props: {**props, "gcf.top_k": str(int(props["gcf.k_modes"]) + 1)},
+     "must be between 1 and k_modes="),
+    (lambda props: {**props, "gcf.radius": "-1.0"}, "invalid scene spec"),
+    (lambda props: {**props, "gcf.n_max": "1"}, "leaves no neighbour slot"),
+    (lambda props: {**props, "gcf.n_max": "100000000"}, "'gcf.n_max' is out of range"),
+    (lambda props: {**props, "gcf.t_obs": "8.5"}, "'gcf.t_obs' is not JSON an integer"),
+    (lambda props: {**props, "gcf.dt": "true"}, "'gcf.dt' is not JSON a number"),
+    (lambda props: {**props, "gcf.target_as_neighbor": "1"}, "not JSON true or false"),
+    (lambda props: {**props, "gcf.variant": '"xl"'}, "unknown variant 'xl'"),
+    (lambda props: {**props, "gcf.val_metrics": "[]"}, "not JSON an object"),
+], ids=["top-k-0", "top-k-above-k", "bad-radius", "no-slot", "huge-dimension", "float-integer",
+        "bool-number", "number-bool", "unknown-variant", "metrics-not-object"])
+def test_metadata_is_checked_as_the_cpp_reader_checks_it(model_path, edit, message):
+    with pytest.raises(GcfError, match=message) as err:
+        ModelMetadata.from_props(edit(model_props(model_path)), "m.onnx")
+    assert err.value.path == "m.onnx"
 
 
 def test_unchanged_metadata_copy_still_loads(model_path, tmp_path):

@@ -1,4 +1,4 @@
-// Model facts carried in an ONNX file's custom metadata (mirrors gcf_rt/metadata.py): one key
+// Model facts carried in an ONNX file's custom metadata (mirrors gcf_rt/contract.py): one key
 // "gcf.<name>" per fact, JSON scalar values. Parsing is separate from ONNX so it can be tested
 // alone.
 #pragma once

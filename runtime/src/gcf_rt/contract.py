@@ -1,0 +1,190 @@
+"""The names every part of gcf shares, each defined here once.
+
+Training, export, the runtime, the benches and `explain` import them: the ONNX graph's I/O names,
+the attention-map names, the model variants, the track columns, and the model facts carried in an
+ONNX file's ``metadata_props`` with their validation. The C++ library cannot import Python, so
+``tests/test_cpp_constants.py`` checks that its copies equal these.
+
+Each metadata fact is its own key, ``gcf.<name>``, whose value is JSON (numbers, booleans, strings,
+or an object for the validation metrics), so that the C++ runtime can read scalars without a JSON
+library and Python reads them with ``json.loads``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields
+from typing import TYPE_CHECKING, Any, Mapping
+
+import numpy as np
+
+from gcf_rt.errors import GcfError
+from gcf_rt.normalize import CONVENTION, CONVENTION_VERSION, STATIONARY_EPS
+from gcf_rt.spec import SceneSpec
+
+if TYPE_CHECKING:
+    from gcf_rt.scene import NormalizedScenes
+
+# --- The ONNX graph: inputs in the target frame, outputs ranked by probability. ---------------
+TARGET_OBS, NEIGHBOR_OBS, NEIGHBOR_MASK = "target_obs", "neighbor_obs", "neighbor_mask"
+TRAJECTORIES, PROBABILITIES, MODE_INDICES = "trajectories", "probabilities", "mode_indices"
+INPUT_NAMES = (TARGET_OBS, NEIGHBOR_OBS, NEIGHBOR_MASK)
+# A model exported with attention has more outputs after these, named by `attention_output`.
+OUTPUT_NAMES = (TRAJECTORIES, PROBABILITIES, MODE_INDICES)
+
+
+def model_feed(inputs: NormalizedScenes) -> dict[str, np.ndarray]:
+    """A session's input feed: `NormalizedScenes` fields carry the graph's input names."""
+    feed = {name: getattr(inputs, name) for name in INPUT_NAMES}
+    feed[NEIGHBOR_MASK] = feed[NEIGHBOR_MASK].astype(bool, copy=False)
+    return feed
+
+# --- Attention maps (paper section 3.4.1): the names the model modules give their maps. -------
+ALPHA, CONTEXT_WEIGHT, SELF_ATTENTION = "alpha", "context_weight", "self_attention"
+BETA, GATE, CROSS_STANDARD, CROSS_ENHANCED = "beta", "gate", "cross_standard", "cross_enhanced"
+ENCODER_MAPS = (ALPHA, CONTEXT_WEIGHT, SELF_ATTENTION)
+DECODER_MAPS = (BETA, GATE, CROSS_STANDARD, CROSS_ENHANCED)
+# Axis names of each raw map, batch axis left out.
+ATTENTION_AXES: dict[str, tuple[str, ...]] = {
+    ALPHA: ("head", "mode_id"), CONTEXT_WEIGHT: ("head", "mode_id"),
+    SELF_ATTENTION: ("head", "mode_id", "mode_id"), BETA: ("head", "slot"),
+    GATE: ("rank", "gate_dim"), CROSS_STANDARD: ("head", "rank", "slot"),
+    CROSS_ENHANCED: ("head", "rank", "slot")}
+ATTENTION_PREFIX = "attn_"
+ENCODER, DECODER = "encoder", "decoder"
+
+
+def attention_map_key(stack: str, layer: int, name: str) -> str:
+    """The model's key for a layer's map, e.g. ``encoder0_alpha``."""
+    return f"{stack}{layer}_{name}"
+
+
+def attention_output(map_key: str) -> str:
+    """The ONNX output name of a map key, e.g. ``attn_encoder0_alpha``."""
+    return ATTENTION_PREFIX + map_key
+
+
+# --- Model variants: switches (encoder, decoder) of the one model (paper section 3.3). --------
+VARIANTS: dict[str, tuple[str, str]] = {
+    "base": ("standard", "standard"),
+    "g-mae": ("mae", "standard"),
+    "g-hid": ("standard", "hid"),
+    "gcf": ("mae", "hid"),
+}
+
+
+# --- Track files. -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ColumnMap:
+    """Names of the four columns a track CSV must have."""
+
+    time: str = "t"
+    agent: str = "agent_id"
+    x: str = "x"
+    y: str = "y"
+
+    def as_tuple(self) -> tuple[str, str, str, str]:
+        return (self.time, self.agent, self.x, self.y)
+
+
+# --- Model facts in metadata_props. -----------------------------------------------------------
+SCHEMA_VERSION = 1
+KEY_PREFIX = "gcf."
+# Integers above this are not a trajectory model's; refusing them keeps buffer sizes sane.
+MAX_DIMENSION = 1 << 16
+
+
+def check_top_k(top_k: int, limit: int, message: str) -> None:
+    """Refuse a top-k outside 1..``limit``; ``message`` may use ``{top_k}`` and ``{limit}``."""
+    if not 1 <= top_k <= limit:
+        raise GcfError(message.format(top_k=top_k, limit=limit))
+
+
+@dataclass(frozen=True)
+class ModelMetadata:
+    """Everything a runtime must know about an exported model (shapes, time base, frame)."""
+
+    dt: float
+    t_obs: int
+    t_pred: int
+    k_modes: int
+    top_k: int
+    n_max: int
+    radius: float
+    target_as_neighbor: bool
+    variant: str
+    data: str
+    package_version: str
+    checkpoint_sha256: str
+    with_attention: bool = False
+    precision: str = "fp32"  # "fp32" or "int8" (onnxruntime dynamic quantization)
+    val_metrics: dict[str, float] = field(default_factory=dict)
+    convention: str = CONVENTION
+    convention_version: int = CONVENTION_VERSION
+    stationary_eps: float = STATIONARY_EPS
+    schema_version: int = SCHEMA_VERSION
+
+    @classmethod
+    def for_spec(cls, spec: SceneSpec, **facts: Any) -> ModelMetadata:
+        """The metadata of a model built on ``spec``; ``facts`` are the fields beyond it."""
+        return cls(**spec.to_dict(), **facts)
+
+    @property
+    def spec(self) -> SceneSpec:
+        return SceneSpec(**{f.name: getattr(self, f.name) for f in fields(SceneSpec)})
+
+    def to_props(self) -> dict[str, str]:
+        """The ``metadata_props`` entries: key ``gcf.<name>``, JSON value."""
+        return {KEY_PREFIX + k: json.dumps(v, sort_keys=True) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_props(cls, props: Mapping[str, str], source: str = "model") -> ModelMetadata:
+        """Parse and check the entries, as the C++ reader does: refuse missing keys, values of
+        the wrong JSON type or out of range, foreign conventions or schemas, unknown variants,
+        a top-k outside 1..K and an invalid scene spec."""
+        values = {f.name: _parse_value(props, f.name, f.type, source) for f in fields(cls)}
+        if values["schema_version"] != SCHEMA_VERSION:
+            raise GcfError(f"metadata schema {values['schema_version']} is not the supported "
+                           f"{SCHEMA_VERSION}", path=source)
+        if (values["convention"], values["convention_version"]) != (CONVENTION,
+                                                                    CONVENTION_VERSION):
+            raise GcfError(f"normalization convention {values['convention']} "
+                           f"v{values['convention_version']} is not the supported {CONVENTION} "
+                           f"v{CONVENTION_VERSION}", path=source)
+        if values["stationary_eps"] != STATIONARY_EPS:
+            raise GcfError(f"stationary threshold {values['stationary_eps']} differs from this "
+                           f"runtime's {STATIONARY_EPS}", path=source)
+        if values["variant"] not in VARIANTS:
+            raise GcfError(f"unknown variant {values['variant']!r}", path=source)
+        metadata = cls(**values)
+        try:
+            check_top_k(metadata.top_k, metadata.k_modes,
+                        "top_k={top_k} must be between 1 and k_modes={limit}")
+            metadata.spec  # noqa: B018 - SceneSpec validates itself
+        except GcfError as err:
+            raise GcfError(err.reason, path=source) from None
+        return metadata
+
+
+# JSON type each field annotation needs, and how to say it; bool is no number in JSON.
+_JSON_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
+    "float": ((int, float), "a number"), "int": ((int,), "an integer"),
+    "bool": ((bool,), "true or false"), "str": ((str,), "a string"),
+    "dict[str, float]": ((dict,), "an object")}
+
+
+def _parse_value(props: Mapping[str, str], name: str, annotation: str, source: str) -> Any:
+    key = KEY_PREFIX + name
+    if key not in props:
+        raise GcfError(f"metadata key {key!r} is missing; this is not a gcf export "
+                       f"(re-export it with `gcf export`)", path=source)
+    types, expected = _JSON_TYPES[annotation]
+    try:
+        value = json.loads(props[key])
+    except json.JSONDecodeError:
+        value = None
+    if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+        raise GcfError(f"metadata key {key!r} is not JSON {expected}: {props[key]!r}",
+                       path=source)
+    if annotation == "int" and not 0 <= value <= MAX_DIMENSION:
+        raise GcfError(f"metadata key {key!r} is out of range: {value}", path=source)
+    return value
