@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from gcf_rt import GcfError, Predictor, Scenes, TrackTable, build_scenes, resample
-from gcf_rt.explain import (AXES, EXPLANATION_JSON, NO_ATTENTION, SHIPPED_ATTENTION_MODEL,
+from gcf_rt.contract import ATTENTION_AXES
+from gcf_rt.explain import (EXPLANATION_JSON, NO_ATTENTION, SHIPPED_ATTENTION_MODEL,
                             Explanation, agent_scene)
 
 from rt_helpers import invoke_cli, run_cli
@@ -197,7 +198,7 @@ def test_cli_writes_figures_and_raw_numbers(attention_model_path, explainer, win
     assert document["agent_id"] == agent and document["t0"] == pytest.approx(at)
     assert document["prediction"]["mode_indices"] == expected.prediction.mode_indices[0].tolist()
     beta = document["decoder"][0]["beta"]
-    assert beta["axes"] == list(AXES["beta"])
+    assert beta["axes"] == list(ATTENTION_AXES["beta"])
     np.testing.assert_allclose(beta["values"], expected.decoder[0].beta[0], rtol=1e-6)
     cross = np.array(document["decoder"][0]["cross_enhanced"]["values"])
     assert cross.shape[1] == 5

@@ -12,32 +12,28 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
+from gcf_rt.contract import (ATTENTION_AXES, ATTENTION_PREFIX, CROSS_ENHANCED, CROSS_STANDARD,
+                             DECODER, ENCODER, GATE, ModelMetadata)
 from gcf_rt.errors import GcfError
-from gcf_rt.metadata import ModelMetadata
-from gcf_rt.predictor import Prediction, Predictor, grid_step
+from gcf_rt.results import Prediction
 from gcf_rt.scene import Scenes, build_scenes
 from gcf_rt.spec import SceneSpec
-from gcf_rt.tracks import TrackTable, resample
+from gcf_rt.tracks import TrackTable, grid_step, resample
 
 SHIPPED_ATTENTION_MODEL = "gcf_synth_attn.onnx"
 EXPLANATION_JSON = "explanation.json"
 NO_ATTENTION = ("model has no attention outputs; export one with "
                 "`gcf export --ckpt best.pt --with-attention --out model_attn.onnx`")
-_OUTPUT_NAME = re.compile(r"attn_(encoder|decoder)(\d+)_(\w+)")
+_OUTPUT_NAME = re.compile(rf"{ATTENTION_PREFIX}({ENCODER}|{DECODER})(\d+)_(\w+)")
 _LISTED_IDS = 8  # agent ids named in a "not in the tracks" message before "..."
 
-# Axis names of each raw map, batch axis left out; written into the JSON next to the numbers.
-AXES = {"alpha": ("head", "mode_id"), "context_weight": ("head", "mode_id"),
-        "self_attention": ("head", "mode_id", "mode_id"), "beta": ("head", "slot"),
-        "gate": ("rank", "gate_dim"), "cross_standard": ("head", "rank", "slot"),
-        "cross_enhanced": ("head", "rank", "slot")}
 
 
 @dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly
@@ -78,7 +74,7 @@ class DecoderAttention:
 def _mean_over_heads(layer):
     """The same maps averaged over heads (axis 1); the gate, which has no head axis, as is."""
     return replace(layer, **{f.name: getattr(layer, f.name).mean(axis=1) for f in fields(layer)
-                             if f.name != "gate" and getattr(layer, f.name) is not None})
+                             if f.name != GATE and getattr(layer, f.name) is not None})
 
 
 @dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly
@@ -99,19 +95,19 @@ class Explanation:
     def from_outputs(cls, prediction: Prediction, scenes: Scenes,
                      outputs: Mapping[str, np.ndarray], metadata: ModelMetadata) -> Explanation:
         """Group raw attention outputs (by output name) into layers; keep the first k rows."""
-        layers: dict[str, dict[int, dict[str, np.ndarray]]] = {"encoder": {}, "decoder": {}}
+        layers: dict[str, dict[int, dict[str, np.ndarray]]] = {ENCODER: {}, DECODER: {}}
         for name, values in outputs.items():
             match = _OUTPUT_NAME.fullmatch(name)
-            if match is None or match[3] not in AXES:
+            if match is None or match[3] not in ATTENTION_AXES:
                 raise GcfError(f"unknown attention output {name!r}; this runtime reads "
-                               f"{sorted(AXES)}")
+                               f"{sorted(ATTENTION_AXES)}")
             layers[match[1]].setdefault(int(match[2]), {})[match[3]] = values
         k = prediction.trajectories.shape[1]
-        rows = {"gate": np.s_[:, :k], "cross_standard": np.s_[:, :, :k],
-                "cross_enhanced": np.s_[:, :, :k]}
+        rows = {GATE: np.s_[:, :k], CROSS_STANDARD: np.s_[:, :, :k],
+                CROSS_ENHANCED: np.s_[:, :, :k]}
         decoder = {i: {name: maps[name][rows[name]] if name in rows else maps[name]
-                       for name in maps} for i, maps in layers["decoder"].items()}
-        return cls(prediction, scenes, _in_layer_order(EncoderAttention, layers["encoder"]),
+                       for name in maps} for i, maps in layers[DECODER].items()}
+        return cls(prediction, scenes, _in_layer_order(EncoderAttention, layers[ENCODER]),
                    _in_layer_order(DecoderAttention, decoder), metadata)
 
     def __len__(self) -> int:
@@ -138,10 +134,35 @@ class Explanation:
         return slot == 0 and self.metadata.target_as_neighbor
 
 
-def require_attention(predictor: Predictor) -> None:
+class AttentionModel(Protocol):
+    """What `explain` needs of a `gcf_rt.Predictor` (which imports this module, not back)."""
+
+    model_path: str
+    metadata: ModelMetadata
+
+    @property
+    def attention_names(self) -> tuple[str, ...]: ...
+
+    def predict_with_outputs(self, scenes: Scenes, outputs: Sequence[str], *,
+                             top_k: int | None = None
+                             ) -> tuple[Prediction, dict[str, np.ndarray]]: ...
+
+
+def require_attention(predictor: AttentionModel) -> None:
     """Refuse a model without attention outputs, saying how to export one."""
     if not predictor.attention_names:
         raise GcfError(NO_ATTENTION, path=predictor.model_path)
+
+
+def explain(predictor: AttentionModel, scenes: Scenes, *, top_k: int | None = None
+            ) -> Explanation:
+    """`predict` a `Scenes` batch and keep the attention maps behind each prediction."""
+    require_attention(predictor)
+    if len(scenes) == 0:
+        raise GcfError("no scenes to explain")
+    prediction, maps = predictor.predict_with_outputs(scenes, predictor.attention_names,
+                                                      top_k=top_k)
+    return Explanation.from_outputs(prediction, scenes, maps, predictor.metadata)
 
 
 def _in_layer_order(layer_type: type, by_index: dict[int, dict[str, np.ndarray]]) -> tuple:
@@ -200,10 +221,11 @@ def explanation_document(explanation: Explanation, row: int,
     if prediction.agent is not None:
         scene_part = {"agent_id": str(prediction.agent_ids[row]),
                       "t0": float(prediction.t0[row] / time_unit), **scene_part}
-    layers = {kind: [{"layer": i, **{name: {"axes": AXES[name], "values": _rounded(values[row])}
+    layers = {kind: [{"layer": i, **{name: {"axes": ATTENTION_AXES[name],
+                                            "values": _rounded(values[row])}
                                      for name, values in _present(layer).items()}}
                      for i, layer in enumerate(getattr(explanation, kind))]
-              for kind in ("encoder", "decoder")}
+              for kind in (ENCODER, DECODER)}
     return {"variant": meta.variant, "checkpoint_sha256": meta.checkpoint_sha256,
             "time_unit": time_unit, "dt": meta.dt,
             "target_as_neighbor": meta.target_as_neighbor, **scene_part,

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gcf_rt.contract import ALPHA, CONTEXT_WEIGHT, CROSS_ENHANCED, CROSS_STANDARD, GATE
 from gcf_rt.errors import GcfError
 from gcf_rt.explain import DecoderAttention, Explanation
 from gcf_rt.plot import require_matplotlib
@@ -80,7 +81,7 @@ def write_figures(explanation: Explanation, row: int, out_dir: Path,
     variant = explanation.metadata.variant
     figures = {"scene.png": _scene_figure(view)}
     notes = []
-    alpha, context = (explanation.mode_weights(name) for name in ("alpha", "context_weight"))
+    alpha, context = (explanation.mode_weights(name) for name in (ALPHA, CONTEXT_WEIGHT))
     if alpha is None or context is None:
         notes.append(f"Fig. 8 (MAE mode weights) cannot be drawn: the {variant!r} model's encoder "
                      "is standard self-attention, without alpha or context weights (its "
@@ -271,9 +272,9 @@ def _cross_attention_figure(view: SceneView, decoder: list[DecoderAttention],
     from matplotlib.colors import Normalize
 
     n_slots, k = len(view.slots), len(view.mode_ids)
-    panels = [("context-enhanced", "cross_enhanced"), ("standard", "cross_standard"), ("", "gate")]
+    panels = [("context-enhanced", CROSS_ENHANCED), ("standard", CROSS_STANDARD), ("", GATE)]
     panels = [p for p in panels if getattr(decoder[0], p[1]) is not None]
-    ratios = [max(n_slots, 3) if name != "gate" else 2 for _, name in panels]
+    ratios = [max(n_slots, 3) if name != GATE else 2 for _, name in panels]
     figure = _new_figure(1.6 + 0.55 * sum(ratios), len(decoder) * (0.9 + 0.24 * k))
     grid = figure.subplots(len(decoder), len(panels), squeeze=False,
                            gridspec_kw={"width_ratios": ratios})
@@ -282,11 +283,11 @@ def _cross_attention_figure(view: SceneView, decoder: list[DecoderAttention],
     slot_labels = [f"{slot}: {name}" for slot, name in zip(view.slots, view.slot_names)]
     for layer, (maps, row_axes) in enumerate(zip(decoder, grid)):
         cross = {name: getattr(maps, name)[row][:, view.slots] for _, name in panels
-                 if name != "gate"}
+                 if name != GATE}
         norm = Normalize(0.0, max(m.max() for m in cross.values()))
         for axes, (title, name) in zip(row_axes, panels):
             axes.set_yticks(range(k), mode_labels if axes is row_axes[0] else [], fontsize=7)
-            if name == "gate":
+            if name == GATE:
                 _draw_gate(axes, maps.gate[row], k)
                 continue
             image = axes.imshow(cross[name], aspect="auto", cmap=WEIGHT_COLOURS, norm=norm,

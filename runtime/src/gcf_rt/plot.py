@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from gcf_rt.errors import GcfError
-from gcf_rt.predictor import Prediction
+from gcf_rt.results import Prediction
 from gcf_rt.tracks import TrackTable
 
 INSTALL_HINT = "plotting needs matplotlib: pip install 'gcf-rt[plot]'"

@@ -10,7 +10,7 @@ import numpy as np
 
 from gcf_rt.normalize import TargetFrame
 from gcf_rt.spec import SceneSpec
-from gcf_rt.tracks import GridTracks
+from gcf_rt.tracks import GridTracks, scene_steps
 
 
 @dataclass(frozen=True)
@@ -136,14 +136,8 @@ def build_scenes(tracks: GridTracks, spec: SceneSpec, *, steps: np.ndarray | Non
     present over the whole observation window, so that training sees exactly what a runtime can.
     """
     need_after = spec.t_pred if require_future else 0
-    first_end = tracks.start + spec.t_obs - 1
-    last_end = tracks.end - need_after
-    has = last_end >= first_end
     if steps is None:
-        # Only steps some target covers: tracks far apart in time (epoch timestamps, several
-        # recordings) leave no empty range to allocate and walk.
-        ranges = [np.arange(lo, hi + 1) for lo, hi in zip(first_end[has], last_end[has])]
-        steps = np.unique(np.concatenate(ranges)) if ranges else np.zeros(0, dtype=np.int64)
+        steps = scene_steps(tracks, spec.t_obs, need_after)[0]
     parts = []
     for step in np.asarray(steps, dtype=np.int64):
         obs_first = step - spec.t_obs + 1

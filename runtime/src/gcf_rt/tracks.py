@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcf_rt.contract import ColumnMap
 from gcf_rt.errors import GcfError
 
 # A sample interval may exceed the model step by this fraction (timestamp jitter) and still be
@@ -22,19 +23,6 @@ from gcf_rt.errors import GcfError
 GAP_TOLERANCE = 0.01
 # Grid snapping slack, in grid units, for times that are a rounding error off a grid point.
 _GRID_EPS = 1e-6
-
-
-@dataclass(frozen=True)
-class ColumnMap:
-    """Names of the four columns a track CSV must have."""
-
-    time: str = "t"
-    agent: str = "agent_id"
-    x: str = "x"
-    y: str = "y"
-
-    def as_tuple(self) -> tuple[str, str, str, str]:
-        return (self.time, self.agent, self.x, self.y)
 
 
 @dataclass(frozen=True)
@@ -290,3 +278,26 @@ def interpolate_at(t: np.ndarray, p: np.ndarray, grid_t: np.ndarray) -> np.ndarr
     w = np.clip((grid_t - t[lo]) / (t[hi] - t[lo]), 0.0, 1.0)[:, None]
     out = p[lo] + w * (p[hi] - p[lo])
     return np.where(w == 1.0, p[hi], out)
+
+
+# --- Grid steps of a time, and the steps that have scenes. ------------------------------------
+def grid_step(at: float, dt: float) -> int:
+    """The grid step of time ``at`` (seconds); refuse a time between grid points."""
+    steps = grid_steps(at, at, dt) if np.isfinite(at) else range(0)
+    if len(steps) != 1:
+        raise GcfError(f"prediction time {at:g} s is not on the model grid (multiples of {dt:g} s)",
+                       field="at")
+    return steps[0]
+
+
+def scene_steps(grid: GridTracks, t_obs: int, t_after: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The last-observation steps that have scenes, ascending, and the scene count of each.
+
+    A segment gives one scene per step from its T_obs-th point to ``t_after`` steps before its
+    end. Only covered steps are listed: tracks far apart in time (epoch timestamps, several
+    recordings) leave no empty range to allocate and walk.
+    """
+    first, last = grid.start + t_obs - 1, grid.end - t_after
+    ranges = [np.arange(lo, hi + 1) for lo, hi in zip(first, last) if hi >= lo]
+    covered = np.concatenate(ranges) if ranges else np.zeros(0, dtype=np.int64)
+    return np.unique(covered, return_counts=True)

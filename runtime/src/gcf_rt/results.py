@@ -1,0 +1,79 @@
+"""What a `Predictor` returns: world-frame predictions, track results and tensor descriptions."""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import onnxruntime as ort
+
+
+@dataclass(frozen=True)
+class TensorInfo:
+    """Name, shape (ints, or strings for dynamic axes) and element type of a model input/output."""
+
+    name: str
+    shape: tuple[int | str, ...]
+    dtype: str
+
+    @classmethod
+    def of(cls, arg: ort.NodeArg) -> TensorInfo:
+        dtype = arg.type.removeprefix("tensor(").removesuffix(")")
+        return cls(arg.name, tuple(arg.shape), "float32" if dtype == "float" else dtype)
+
+
+@dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly
+class Prediction:
+    """World-frame predictions for B scenes, modes ranked by probability (rank 0 = most probable).
+
+    ``trajectories`` [B, k, T_pred, 2] float64 metres; ``probabilities`` [B, k] float64 summing
+    to 1; ``mode_indices`` [B, k] int64, the model's own mode ids. When built from scenes (tracks),
+    ``agent`` [B] indexes ``agent_names`` and ``step`` [B] is the grid step of the last observation
+    (t0 = step * dt seconds); for plain arrays all three are None.
+    """
+
+    trajectories: np.ndarray
+    probabilities: np.ndarray
+    mode_indices: np.ndarray
+    dt: float
+    agent: np.ndarray | None = None
+    step: np.ndarray | None = None
+    agent_names: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.trajectories.shape[0])
+
+    @property
+    def t0(self) -> np.ndarray | None:
+        """Time of each scene's last observation, seconds."""
+        return None if self.step is None else self.step * self.dt
+
+    @property
+    def agent_ids(self) -> np.ndarray | None:
+        """Each scene's target id as written in the source."""
+        return None if self.agent is None else self.agent_names[self.agent]
+
+    @staticmethod
+    def concat(parts: Sequence[Prediction]) -> Prediction:
+        """Join predictions of the same model and agent names."""
+        first = parts[0]
+        join = lambda name: (None if getattr(first, name) is None  # noqa: E731
+                             else np.concatenate([getattr(p, name) for p in parts]))
+        return Prediction(join("trajectories"), join("probabilities"), join("mode_indices"),
+                          first.dt, join("agent"), join("step"), first.agent_names)
+
+
+@dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly
+class TrackPrediction:
+    """`Predictor.predict_tracks` result: the predictions, and the agents left out for too little
+    history (ids as written in the source)."""
+
+    prediction: Prediction
+    skipped_agents: tuple[str, ...]
+
+    @property
+    def n_skipped(self) -> int:
+        return len(self.skipped_agents)
