@@ -10,6 +10,7 @@ from typing import Callable, List, Optional
 
 import typer
 
+from gcf_rt.contract import VARIANTS
 from gcf_rt.errors import GcfError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -37,7 +38,7 @@ def clean_errors(command: Callable) -> Callable:
 def train(config: Path = typer.Option(..., "--config", "-c", help="TOML preset (configs/)."),
           out: Path = typer.Option(..., "--out", "-o", help="Run directory for checkpoints."),
           overrides: List[str] = typer.Option([], "--set", help="Override: section.key=value."),
-          variant: Optional[str] = typer.Option(None, help="base | g-mae | g-hid | gcf."),
+          variant: Optional[str] = typer.Option(None, help=f"{' | '.join(VARIANTS)}."),
           resume: bool = typer.Option(False, help="Continue from OUT/last.pt."),
           progress: bool = typer.Option(True, help="Show the progress bar."),
           nproc: int = typer.Option(1, help="Processes on this machine (wraps torchrun)."),

@@ -11,16 +11,9 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
+from gcf_rt.contract import VARIANTS, check_top_k
 from gcf_rt.errors import GcfError
 from gcf_rt.spec import SceneSpec
-
-# Paper variants as switches of the one model (section 3.3).
-VARIANTS: dict[str, tuple[str, str]] = {
-    "base": ("standard", "standard"),
-    "g-mae": ("mae", "standard"),
-    "g-hid": ("standard", "hid"),
-    "gcf": ("mae", "hid"),
-}
 
 
 @dataclass(frozen=True)
@@ -113,9 +106,8 @@ class RunConfig:
         _check_choice("model.gate", self.model.gate, ("scalar", "vector"))
         _check_choice("loss.soft_label_distance", self.loss.soft_label_distance,
                       ("norm", "squared"))
-        if not 1 <= self.model.top_k <= self.model.k_modes:
-            raise GcfError(f"model.top_k={self.model.top_k} must be in 1..k_modes="
-                           f"{self.model.k_modes}")
+        check_top_k(self.model.top_k, self.model.k_modes,
+                    "model.top_k={top_k} must be in 1..k_modes={limit}")
         if self.model.d_model % self.model.heads:
             raise GcfError(f"model.d_model={self.model.d_model} is not divisible by "
                            f"model.heads={self.model.heads}")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from gcf_rt.contract import DECODER, ENCODER, attention_map_key
 from gcf_rt.spec import SceneSpec
 from gcf_train.config import ModelConfig
 from gcf_train.modules.hid import HierarchicalInteractionLayer
@@ -94,8 +95,7 @@ class GContextFormer(nn.Module):
         top_scores, index = torch.topk(scores, top_k, dim=-1)
         chosen = torch.gather(features, 1, index.unsqueeze(-1).expand(-1, -1, features.shape[-1]))
         trajectories, decoder_maps = self.decode(chosen, index, neighbor_obs, neighbor_mask)
-        maps = {f"encoder{i}_{name}": m for i, layer in enumerate(encoder_maps)
-                for name, m in layer.items()}
-        maps.update({f"decoder{i}_{name}": m for i, layer in enumerate(decoder_maps)
-                     for name, m in layer.items()})
+        maps = {attention_map_key(stack, i, name): m
+                for stack, layers in ((ENCODER, encoder_maps), (DECODER, decoder_maps))
+                for i, layer in enumerate(layers) for name, m in layer.items()}
         return trajectories, torch.softmax(top_scores, dim=-1), index, maps

@@ -4,6 +4,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from gcf_rt.contract import BETA, CROSS_ENHANCED, CROSS_STANDARD, GATE
 from gcf_train.layers.additive import additive_scores
 from gcf_train.layers.attention import MultiHeadAttention, masked_softmax, merge_heads, split_heads
 from gcf_train.layers.feedforward import FeedForward
@@ -53,5 +54,5 @@ class HierarchicalInteractionLayer(nn.Module):
         gate = torch.sigmoid(self.gate(modes))
         fused = gate * standard + (1.0 - gate) * enhanced
         x = self.norm(modes + self.dropout(fused))
-        return self.ffn(x), {"beta": beta, "gate": gate, "cross_standard": standard_map,
-                             "cross_enhanced": enhanced_map}
+        return self.ffn(x), {BETA: beta, GATE: gate, CROSS_STANDARD: standard_map,
+                             CROSS_ENHANCED: enhanced_map}

@@ -4,6 +4,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from gcf_rt.contract import ALPHA, CONTEXT_WEIGHT
 from gcf_train.layers.additive import additive_scores
 from gcf_train.layers.attention import merge_heads, split_heads
 from gcf_train.layers.feedforward import FeedForward
@@ -46,4 +47,4 @@ class MotionAwareEncoderLayer(nn.Module):
         weight = torch.softmax(additive_scores(q + context, k + context, weight=q), dim=-1)
         mixed = weight.unsqueeze(-1) * (v + context)  # eq. (10)
         x = self.norm(tokens + self.dropout(self.out(merge_heads(mixed))))
-        return self.ffn(x), {"alpha": alpha, "context_weight": weight}
+        return self.ffn(x), {ALPHA: alpha, CONTEXT_WEIGHT: weight}

@@ -4,6 +4,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from gcf_rt.contract import CROSS_STANDARD, SELF_ATTENTION
 from gcf_train.layers.attention import MultiHeadAttention
 from gcf_train.layers.feedforward import FeedForward
 
@@ -23,7 +24,7 @@ class CrossAttentionDecoderLayer(nn.Module):
         """modes [B, M, d], neighbors [B, N, d], mask [B, N] -> [B, M, d], {"cross_standard"}."""
         attended, weights = self.cross(modes, neighbors, mask)
         x = self.norm(modes + self.dropout(attended))
-        return self.ffn(x), {"cross_standard": weights}
+        return self.ffn(x), {CROSS_STANDARD: weights}
 
 
 class SelfAttentionEncoderLayer(CrossAttentionDecoderLayer):
@@ -31,4 +32,4 @@ class SelfAttentionEncoderLayer(CrossAttentionDecoderLayer):
 
     def forward(self, tokens: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         x, maps = super().forward(tokens, tokens, None)
-        return x, {"self_attention": maps["cross_standard"]}
+        return x, {SELF_ATTENTION: maps[CROSS_STANDARD]}
