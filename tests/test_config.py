@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 
 from gcf_rt.errors import GcfError
-from gcf_train.config import load_config, parse_override
+from gcf_rt.contract import ColumnMap
+from gcf_train.config import RunConfig, from_dict, load_config, parse_override, upgrade_saved
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -45,3 +46,41 @@ def test_bad_override_syntax():
 def test_top_k_above_k_is_rejected():
     with pytest.raises(GcfError, match="top_k"):
         load_config(CONFIGS / "synth.toml", ["model.top_k=200"])
+
+
+def test_track_columns_are_one_table():
+    config = load_config(CONFIGS / "synth.toml", ["data.columns.time=frame", "data.columns.x=px"])
+    assert config.data.columns == ColumnMap(time="frame", x="px")
+    whole = load_config(None, ['data.columns={agent="id"}'])
+    assert whole.data.columns == ColumnMap(agent="id") and whole.data.dt_in is None
+    with pytest.raises(GcfError, match="unknown config key data.columns.tim .*'time'"):
+        load_config(None, ["data.columns.tim=frame"])
+    with pytest.raises(GcfError, match="data.columns must be a table"):
+        load_config(None, ["data.columns=frame"])
+
+
+def test_saved_configs_with_the_old_data_keys_still_load():
+    saved = RunConfig().to_dict()
+    saved["data"] = {k: v for k, v in saved["data"].items()
+                     if k not in ("held_out_scene", "columns", "dt_in")}
+    saved["data"].update(scene="hotel", time_col="frame", id_col="id", x_col="x", y_col="y",
+                         dt_in=0.0)
+    data = from_dict(upgrade_saved(saved)).data
+    assert data.held_out_scene == "hotel" and data.dt_in is None
+    assert data.columns == ColumnMap(time="frame", agent="id")
+    assert from_dict(upgrade_saved(RunConfig().to_dict())) == RunConfig()
+
+
+def test_csv_source_reads_with_the_configured_columns(tmp_path):
+    from gcf_rt.spec import SceneSpec
+    from gcf_train.data.sources import load_split
+
+    rows = ["frame,id,px,py"] + [f"{f},{a},{0.5 * f},{3 * y}" for f in range(25)
+                                  for y, a in enumerate("pq")]
+    tracks = tmp_path / "tracks.csv"
+    tracks.write_text("\n".join(rows) + "\n")
+    config = load_config(None, ["data.source=csv", f"data.train_files=['{tracks}']",
+                                'data.columns={time="frame", agent="id", x="px", y="py"}',
+                                "data.time_unit=0.4"])
+    scenes = load_split(config.data, SceneSpec(n_max=4), "train")
+    assert len(scenes) == 2 * (25 - 8 - 12 + 1)

@@ -77,5 +77,5 @@ def test_eth_ucy_test_counts_match_the_standard_protocol(eth_ucy_root, monkeypat
     from gcf_train.data.sources import load_split
 
     monkeypatch.setenv("GCF_DATA_DIR", str(eth_ucy_root))
-    scenes = load_split(DataConfig(source="eth_ucy", scene=scene), SceneSpec(radius=2.0), "test")
+    scenes = load_split(DataConfig(source="eth_ucy", held_out_scene=scene), SceneSpec(radius=2.0), "test")
     assert len(scenes) == ETH_UCY_TEST_AGENTS[scene]

@@ -13,7 +13,7 @@ from gcf_rt.errors import GcfError
 from gcf_rt.normalize import CONVENTION, CONVENTION_VERSION, STATIONARY_EPS
 from gcf_rt.spec import SceneSpec
 from gcf_train import __version__
-from gcf_train.config import RunConfig, from_dict
+from gcf_train.config import RunConfig, from_dict, upgrade_saved
 from gcf_train.model import GContextFormer
 
 SCHEMA = 1
@@ -75,7 +75,7 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     if raw.get("convention") != convention():
         raise GcfError(f"checkpoint convention {raw.get('convention')} differs from "
                        f"{convention()}", path=str(path))
-    config = from_dict(raw["config"])
+    config = from_dict(upgrade_saved(raw["config"]))
     model = GContextFormer(config.model, config.scene, raw["model"]["modes"])
     model.load_state_dict(raw["model"])
     model.eval()

@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import difflib
 import tomllib
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from gcf_rt.contract import VARIANTS, check_top_k
+from gcf_rt.contract import VARIANTS, ColumnMap, check_top_k
 from gcf_rt.errors import GcfError
 from gcf_rt.spec import SceneSpec
 
@@ -22,8 +22,9 @@ class DataConfig:
 
     source: str = "synth"
     name: str = "synth"
-    # eth_ucy: the held-out scene; its files live under $GCF_DATA_DIR/eth_ucy/<scene>/.
-    scene: str = "zara1"
+    # eth_ucy: the scene held out for validation and test (leave-one-scene-out); its files live
+    # under $GCF_DATA_DIR/eth_ucy/<scene>/.
+    held_out_scene: str = "zara1"
     # synth: scenario and the seeds that make each split (test seeds never train).
     scenario: str = "mixed"
     train_seeds: list[int] = field(default_factory=lambda: [1, 2])
@@ -34,12 +35,9 @@ class DataConfig:
     train_files: list[str] = field(default_factory=list)
     val_files: list[str] = field(default_factory=list)
     test_files: list[str] = field(default_factory=list)
-    time_col: str = "t"
-    id_col: str = "agent_id"
-    x_col: str = "x"
-    y_col: str = "y"
+    columns: ColumnMap = field(default_factory=ColumnMap)
     time_unit: float = 1.0
-    dt_in: float = 0.0  # 0: infer from the data
+    dt_in: float | None = None  # input sampling interval, seconds; None: infer from the data
     # Keep every n-th last-observation step of the training split (1 = all windows).
     train_stride: int = 1
     eval_stride: int = 1
@@ -133,14 +131,44 @@ def from_dict(values: Mapping[str, Any]) -> RunConfig:
     for section, body in values.items():
         if section not in _CLASSES:
             raise GcfError(f"unknown config section {section!r}{_hint(section, _CLASSES)}")
-        cls = _CLASSES[section]
-        known = {f.name: f for f in fields(cls)}
-        for key in body:
-            if key not in known:
-                raise GcfError(f"unknown config key {section}.{key}"
-                               f"{_hint(key, known)}")
-        sections[section] = cls(**body)
+        sections[section] = _build(_CLASSES[section], body, section)
     return RunConfig(**sections)
+
+
+def _build(cls: type, body: Mapping[str, Any], where: str) -> Any:
+    """``cls`` from a table; a key whose default is a dataclass (``data.columns``) takes a table."""
+    known = {f.name: f for f in fields(cls)}
+    values = {}
+    for key, value in body.items():
+        if key not in known:
+            raise GcfError(f"unknown config key {where}.{key}{_hint(key, known)}")
+        nested = known[key].default_factory
+        if is_dataclass(nested):
+            if not isinstance(value, Mapping):
+                names = sorted(f.name for f in fields(nested))
+                raise GcfError(f"{where}.{key} must be a table of {names}")
+            value = _build(nested, value, f"{where}.{key}")
+        values[key] = value
+    return cls(**values)
+
+
+# Data keys renamed since checkpoints were first written; `upgrade_saved` reads the old ones.
+_RENAMED_DATA_KEYS = {"scene": "held_out_scene"}
+_OLD_COLUMN_KEYS = {"time_col": "time", "id_col": "agent", "x_col": "x", "y_col": "y"}
+
+
+def upgrade_saved(values: Mapping[str, Any]) -> dict[str, Any]:
+    """A saved config (checkpoint) in today's keys: ``data.scene`` -> ``data.held_out_scene``,
+    ``data.*_col`` -> ``data.columns``, ``data.dt_in = 0`` (the old "infer") -> None."""
+    data = {_RENAMED_DATA_KEYS.get(k, k): v for k, v in values.get("data", {}).items()
+            if k not in _OLD_COLUMN_KEYS}
+    old_columns = {new: values["data"][old] for old, new in _OLD_COLUMN_KEYS.items()
+                   if old in values.get("data", {})}
+    if old_columns:
+        data["columns"] = old_columns
+    if data.get("dt_in") == 0:
+        data["dt_in"] = None
+    return {**values, "data": data}
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:
@@ -175,7 +203,13 @@ def load_config(path: str | Path | None, overrides: list[str] = (),
         values.setdefault("model", {}).update(encoder=encoder, decoder=decoder)
     for text in overrides:
         section, key, value = parse_override(text)
-        values.setdefault(section, {})[key] = value
+        *tables, last = key.split(".")  # data.columns.time=frame sets one key of a table
+        body = values.setdefault(section, {})
+        for table in tables:
+            body = body.setdefault(table, {})
+            if not isinstance(body, dict):
+                raise GcfError(f"override {text!r}: {section}.{table} is not a table")
+        body[last] = value
     return from_dict(values)
 
 

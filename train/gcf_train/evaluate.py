@@ -23,7 +23,7 @@ def resolve_source(data: DataConfig, source: str | None) -> tuple[DataConfig, st
     if source is None:
         return data, None
     if source in eth_ucy.SCENES:
-        return replace(data, source="eth_ucy", scene=source, name=source), None
+        return replace(data, source="eth_ucy", held_out_scene=source, name=source), None
     if source == "synth":
         return replace(data, source="synth", name="synth"), None
     return replace(data, source="csv", name=Path(source).name, test_files=[source]), "test"

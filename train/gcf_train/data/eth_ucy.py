@@ -11,8 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from gcf_rt.contract import ColumnMap
 from gcf_rt.errors import GcfError
-from gcf_rt.tracks import ColumnMap, TrackTable, read_tracks_csv, table_from_arrays
+from gcf_rt.tracks import TrackTable, read_tracks_csv, table_from_arrays
 
 SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SPLITS = ("train", "val", "test")

@@ -14,7 +14,7 @@ import numpy as np
 from gcf_rt.errors import GcfError
 from gcf_rt.scene import Scenes, build_scenes
 from gcf_rt.spec import SceneSpec
-from gcf_rt.tracks import ColumnMap, TrackTable, read_tracks_csv, resample
+from gcf_rt.tracks import TrackTable, read_tracks_csv, resample
 from gcf_train.config import DataConfig
 from gcf_train.data import cache, eth_ucy
 
@@ -22,7 +22,7 @@ from gcf_train.data import cache, eth_ucy
 def recordings(config: DataConfig, split: str) -> tuple[list[str], Callable[[str], TrackTable]]:
     """The recordings of a split, as cache-keyable names, and how to read one."""
     if config.source == "eth_ucy":
-        return [str(p) for p in eth_ucy.split_files(config.scene, split)], \
+        return [str(p) for p in eth_ucy.split_files(config.held_out_scene, split)], \
             lambda name: eth_ucy.read_recording(Path(name))
     if config.source == "synth":
         from gcf_train.data import synth
@@ -40,13 +40,13 @@ def recordings(config: DataConfig, split: str) -> tuple[list[str], Callable[[str
              "test": config.test_files}[split]
     if not files:
         raise GcfError(f"data.{split}_files is empty for a csv source")
-    columns = ColumnMap(config.time_col, config.id_col, config.x_col, config.y_col)
-    return list(files), lambda name: read_tracks_csv(name, columns, time_unit=config.time_unit)
+    return list(files), lambda name: read_tracks_csv(name, config.columns,
+                                                     time_unit=config.time_unit)
 
 
 def _recording_scenes(table: TrackTable, spec: SceneSpec, config: DataConfig,
                       stride: int) -> Scenes:
-    grid = resample(table, spec.dt, dt_in=config.dt_in or None)
+    grid = resample(table, spec.dt, dt_in=config.dt_in)
     scenes = build_scenes(grid, spec, require_future=True)
     return scenes.take(np.flatnonzero(scenes.step % stride == 0)) if stride > 1 else scenes
 
@@ -56,7 +56,7 @@ def load_split(config: DataConfig, spec: SceneSpec, split: str) -> Scenes:
     stride = config.train_stride if split == "train" else config.eval_stride
     names, read = recordings(config, split)
     options = {"dt_in": config.dt_in, "stride": stride, "time_unit": config.time_unit,
-               "columns": [config.time_col, config.id_col, config.x_col, config.y_col]}
+               "columns": list(config.columns.as_tuple())}
     return cache.cached_scenes(names, spec, options, lambda: concat_recordings(
         [_recording_scenes(read(n), spec, config, stride) for n in names], spec))
 

@@ -72,6 +72,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcf_rt.errors import GcfError
 from gcf_rt.tracks import TrackTable, table_from_arrays
 
 SCENARIOS = ("diverge", "merge", "mixed")
@@ -242,9 +243,9 @@ def simulate(scenario: str, seed: int, duration_s: float = 600.0, *,
     Rows are (t in seconds from 0, agent id, x, y in metres), sampled at ``sample_hz``.
     """
     if scenario not in LAYOUTS:
-        raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
+        raise GcfError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
     if not (duration_s > 0 and sample_hz > 0):
-        raise ValueError("duration_s and sample_hz must be positive")
+        raise GcfError("duration_s and sample_hz must be positive")
     layout = LAYOUTS[scenario]
     rng = np.random.default_rng(seed)
     substeps = max(1, round(SIM_HZ / sample_hz))
