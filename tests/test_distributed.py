@@ -49,3 +49,15 @@ def test_two_gloo_ranks_match_one_process_and_resume_across_world_sizes(tmp_path
     resumed = gcf_train(tmp_path / "ddp", epochs=2, nproc=1, resume=True)
     assert [r["world_size"] for r in resumed] == [2, 1]
     assert resumed[1]["val_minFDE"] == pytest.approx(single[1]["val_minFDE"], rel=1e-3)
+
+
+def test_user_mistakes_are_gcf_errors(monkeypatch):
+    from gcf_rt.errors import GcfError
+    from gcf_train import distributed
+
+    with pytest.raises(GcfError, match="smaller than the world size 4") as err:
+        distributed.EpochSampler(100, 2, 0, distributed.World(rank=0, size=4))
+    assert err.value.field == "train.batch_size"
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    with pytest.raises(GcfError, match="backend 'mpi' is not one of"):
+        distributed.init_world("mpi")

@@ -13,6 +13,8 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
+from gcf_rt.errors import GcfError
+
 BACKENDS = ("auto", "gloo", "nccl")
 
 
@@ -37,7 +39,7 @@ def init_world(backend: str = "auto") -> World:
     if size == 1:
         return World()
     if backend not in BACKENDS:
-        raise ValueError(f"backend {backend!r} is not one of {BACKENDS}")
+        raise GcfError(f"backend {backend!r} is not one of {BACKENDS}", field="dist-backend")
     if backend == "auto":  # nccl needs a GPU per rank; gloo runs anywhere
         backend = "nccl" if torch.cuda.is_available() else "gloo"
     if not dist.is_initialized():
@@ -107,8 +109,8 @@ class EpochSampler:
 
     def __init__(self, n: int, batch_size: int, seed: int, world: World) -> None:
         if batch_size < world.size:
-            raise ValueError(f"batch size {batch_size} is smaller than the world size "
-                             f"{world.size}")
+            raise GcfError(f"batch size {batch_size} is smaller than the world size "
+                           f"{world.size}", field="train.batch_size")
         self.n, self.batch_size, self.seed, self.world = n, batch_size, seed, world
         self.rng = np.random.default_rng([seed, 0])
 
