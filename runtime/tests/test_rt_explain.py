@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from gcf_rt import GcfError, Predictor, Scenes, TrackTable, build_scenes, resample
-from gcf_rt.explain import (AXES, EXPLANATION_JSON, NO_ATTENTION, SHIPPED_ATTENTION_MODEL,
+from gcf_rt.contract import ATTENTION_AXES
+from gcf_rt.explain import (EXPLANATION_JSON, NO_ATTENTION, SHIPPED_ATTENTION_MODEL,
                             Explanation, agent_scene)
 
 from rt_helpers import invoke_cli, run_cli
@@ -197,7 +198,7 @@ def test_cli_writes_figures_and_raw_numbers(attention_model_path, explainer, win
     assert document["agent_id"] == agent and document["t0"] == pytest.approx(at)
     assert document["prediction"]["mode_indices"] == expected.prediction.mode_indices[0].tolist()
     beta = document["decoder"][0]["beta"]
-    assert beta["axes"] == list(AXES["beta"])
+    assert beta["axes"] == list(ATTENTION_AXES["beta"])
     np.testing.assert_allclose(beta["values"], expected.decoder[0].beta[0], rtol=1e-6)
     cross = np.array(document["decoder"][0]["cross_enhanced"]["values"])
     assert cross.shape[1] == 5
@@ -241,3 +242,26 @@ def test_cli_without_matplotlib_says_how_to_install(attention_model_path, sample
                       "--agent", "0", "--at", 2.8, "--out", tmp_path)
     assert done.returncode == 2
     assert "pip install 'gcf-rt[plot]'" in done.stderr
+
+
+def test_pairwise_mae_draws_its_k_by_k_map(explained, tmp_path):
+    """A pairwise MAE (model.mae_attention = pairwise or dot) exports a K x K context_attention
+    map instead of one weight per mode: Fig. 8 draws it, and its column means as mode weights."""
+    pytest.importorskip("matplotlib")
+    from gcf_rt.explain_plot import write_figures
+
+    b, h, k_modes = explained.encoder[0].alpha.shape
+    pairs = np.random.default_rng(0).random((b, h, k_modes, k_modes))
+    outputs = {f"attn_encoder{i}_{name}": values for i, layer in enumerate(explained.encoder)
+               for name, values in (("alpha", layer.alpha),
+                                    ("context_attention", pairs / pairs.sum(-1, keepdims=True)))}
+    outputs.update({f"attn_decoder0_{f}": getattr(explained.decoder[0], f)
+                    for f in ("beta", "gate", "cross_standard", "cross_enhanced")})
+    pairwise = Explanation.from_outputs(explained.prediction, explained.scenes, outputs,
+                                        explained.metadata)
+    assert pairwise.encoder[0].context_weight is None
+    assert pairwise.mode_weights("context_attention").shape == (len(explained.encoder), b,
+                                                                 k_modes, k_modes)
+    written, notes = write_figures(pairwise, 0, tmp_path)
+    assert {"fig8_mae_pairs.png", "fig8_mae_modes.png", "fig8_mae_paths.png"} <= {
+        p.name for p in written} and notes == []

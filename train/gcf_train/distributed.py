@@ -55,7 +55,7 @@ def init_world(backend: str = "auto", device: torch.device = torch.device("cpu")
     if size == 1:
         return World()
     if backend not in BACKENDS:
-        raise GcfError(f"backend {backend!r} is not one of {BACKENDS}")
+        raise GcfError(f"backend {backend!r} is not one of {BACKENDS}", field="dist-backend")
     if backend == "auto":  # nccl needs the model on a GPU per rank; gloo runs anywhere
         backend = "nccl" if device.type == "cuda" else "gloo"
     if not dist.is_initialized():
@@ -129,7 +129,7 @@ class EpochSampler:
     def __init__(self, n: int, batch_size: int, seed: int, world: World) -> None:
         if batch_size < world.size:
             raise GcfError(f"batch size {batch_size} is smaller than the world size "
-                             f"{world.size}")
+                           f"{world.size}", field="train.batch_size")
         self.n, self.batch_size, self.seed, self.world = n, batch_size, seed, world
         self.rng = np.random.default_rng([seed, 0])
 

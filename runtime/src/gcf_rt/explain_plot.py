@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gcf_rt.contract import (ALPHA, CONTEXT_ATTENTION, CONTEXT_WEIGHT, CROSS_ENHANCED,
+                             CROSS_STANDARD, GATE)
 from gcf_rt.errors import GcfError
 from gcf_rt.explain import DecoderAttention, Explanation
 from gcf_rt.plot import require_matplotlib
@@ -80,14 +82,20 @@ def write_figures(explanation: Explanation, row: int, out_dir: Path,
     variant = explanation.metadata.variant
     figures = {"scene.png": _scene_figure(view)}
     notes = []
-    alpha, context = (explanation.mode_weights(name) for name in ("alpha", "context_weight"))
-    if alpha is None or context is None:
+    alpha, context, pairs = (explanation.mode_weights(name)
+                             for name in (ALPHA, CONTEXT_WEIGHT, CONTEXT_ATTENTION))
+    if alpha is None or (context is None and pairs is None):
         notes.append(f"Fig. 8 (MAE mode weights) cannot be drawn: the {variant!r} model's encoder "
                      "is standard self-attention, without alpha or context weights (its "
                      "self_attention maps are in the JSON)")
     else:
-        weights = {"mode context alpha (eq. 7)": alpha[:, row],
-                   "context-aware transformation softmax(s) (eqs. 9-10)": context[:, row]}
+        weights = {"mode context alpha (eq. 7)": alpha[:, row]}
+        if context is not None:
+            weights["context-aware transformation softmax(s) (eqs. 9-10)"] = context[:, row]
+        else:  # a mode's weight is what the others give it: the K x K map's column mean
+            weights["weight each mode receives from all modes (eqs. 9-10, pairwise)"] = \
+                pairs[:, row].mean(axis=-2)
+            figures["fig8_mae_pairs.png"] = _mae_pairs_figure(view, pairs[:, row])
         figures["fig8_mae_modes.png"] = _mae_modes_figure(view, weights)
         figures["fig8_mae_paths.png"] = _mae_paths_figure(view, weights)
     decoder = [layer.mean_over_heads() for layer in explanation.decoder]
@@ -202,6 +210,29 @@ def _mae_modes_figure(view: SceneView, weights: dict[str, np.ndarray]) -> Figure
     return figure
 
 
+def _mae_pairs_figure(view: SceneView, pairs: np.ndarray) -> Figure:
+    """Fig. 8 for a pairwise MAE: the K x K context-aware attention (row k: how mode k weighs
+    mode j), per layer and aggregated, head-averaged; the kept modes are marked on both axes."""
+    from matplotlib.colors import Normalize
+
+    maps = list(pairs) + [pairs.mean(0)]  # [K, K] each
+    figure = _new_figure(4.2 * len(maps), 4.4)
+    for i, (axes, weights) in enumerate(zip(figure.subplots(1, len(maps), squeeze=False)[0],
+                                            maps)):
+        image = axes.imshow(weights, cmap=WEIGHT_COLOURS, norm=Normalize(0.0, weights.max()),
+                            interpolation="nearest")
+        for mark in (axes.scatter(view.mode_ids, np.full(len(view.mode_ids), -1.5)),
+                     axes.scatter(np.full(len(view.mode_ids), -1.5), view.mode_ids)):
+            mark.set(sizes=[8], color="black", clip_on=False)
+        axes.set_xlabel("mode j (attended)")
+        axes.set_ylabel("mode k (attending)")
+        axes.set_title(f"layer {i + 1}" if i < len(pairs) else "mean of layers", fontsize=9)
+        figure.colorbar(image, ax=axes, label="weight", pad=0.01, shrink=0.8)
+    figure.suptitle(f"Fig. 8, pairwise MAE: context-aware attention between the K modes, "
+                    f"{view.caption} (head-averaged; dots = the kept top-k modes)", fontsize=10)
+    return figure
+
+
 def _mae_paths_figure(view: SceneView, weights: dict[str, np.ndarray]) -> Figure:
     """Fig. 8 drawn: per layer and aggregated, the kept paths coloured by their mode's weight,
     one colour scale per submodule."""
@@ -271,9 +302,9 @@ def _cross_attention_figure(view: SceneView, decoder: list[DecoderAttention],
     from matplotlib.colors import Normalize
 
     n_slots, k = len(view.slots), len(view.mode_ids)
-    panels = [("context-enhanced", "cross_enhanced"), ("standard", "cross_standard"), ("", "gate")]
+    panels = [("context-enhanced", CROSS_ENHANCED), ("standard", CROSS_STANDARD), ("", GATE)]
     panels = [p for p in panels if getattr(decoder[0], p[1]) is not None]
-    ratios = [max(n_slots, 3) if name != "gate" else 2 for _, name in panels]
+    ratios = [max(n_slots, 3) if name != GATE else 2 for _, name in panels]
     figure = _new_figure(1.6 + 0.55 * sum(ratios), len(decoder) * (0.9 + 0.24 * k))
     grid = figure.subplots(len(decoder), len(panels), squeeze=False,
                            gridspec_kw={"width_ratios": ratios})
@@ -282,11 +313,11 @@ def _cross_attention_figure(view: SceneView, decoder: list[DecoderAttention],
     slot_labels = [f"{slot}: {name}" for slot, name in zip(view.slots, view.slot_names)]
     for layer, (maps, row_axes) in enumerate(zip(decoder, grid)):
         cross = {name: getattr(maps, name)[row][:, view.slots] for _, name in panels
-                 if name != "gate"}
+                 if name != GATE}
         norm = Normalize(0.0, max(m.max() for m in cross.values()))
         for axes, (title, name) in zip(row_axes, panels):
             axes.set_yticks(range(k), mode_labels if axes is row_axes[0] else [], fontsize=7)
-            if name == "gate":
+            if name == GATE:
                 _draw_gate(axes, maps.gate[row], k)
                 continue
             image = axes.imshow(cross[name], aspect="auto", cmap=WEIGHT_COLOURS, norm=norm,

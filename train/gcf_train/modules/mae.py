@@ -6,6 +6,7 @@ import math
 import torch
 from torch import nn
 
+from gcf_rt.contract import ALPHA, CONTEXT_ATTENTION, CONTEXT_WEIGHT
 from gcf_train.layers.additive import additive_scores, pairwise_additive_scores
 from gcf_train.layers.attention import merge_heads, split_heads
 from gcf_train.layers.feedforward import FeedForward
@@ -58,7 +59,7 @@ class MotionAwareEncoderLayer(nn.Module):
         if self.attention == "literal":
             weight = torch.softmax(additive_scores(q + context, k + context, weight=q), dim=-1)
             mixed = weight.unsqueeze(-1) * (v + context)  # eq. (10)
-            maps = {"context_weight": weight}
+            maps = {CONTEXT_WEIGHT: weight}
         else:
             if self.attention == "pairwise":
                 scores = pairwise_additive_scores(q + context, k + context, weight=q)
@@ -66,6 +67,6 @@ class MotionAwareEncoderLayer(nn.Module):
                 scores = (q + context) @ (k + context).transpose(-1, -2) / math.sqrt(q.shape[-1])
             weight = torch.softmax(scores, dim=-1)  # [B, h, K, K]
             mixed = weight @ v + context  # sum_j a_kj (v_j + G), as rows sum to 1
-            maps = {"context_attention": weight}
+            maps = {CONTEXT_ATTENTION: weight}
         x = self.norm(tokens + self.dropout(self.out(merge_heads(mixed))))
-        return self.ffn(x), {"alpha": alpha, **maps}
+        return self.ffn(x), {ALPHA: alpha, **maps}
