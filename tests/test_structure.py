@@ -1,7 +1,12 @@
-"""Structure: no import cycle inside the packages (lazy imports included)."""
+"""Structure: no import cycle inside the packages (lazy imports included); committed results
+name no machine's paths; reading results never rewrites them."""
 from __future__ import annotations
 
 import ast
+import importlib.util
+import json
+import re
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -94,3 +99,39 @@ def test_the_cycle_finder_finds_a_lazy_cycle():
     assert _imported(tree) == ["gcf_rt.explain", "gcf_rt.explain.x"]
     assert _find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert _find_cycle({"a": {"b"}, "b": set()}) is None
+
+
+# A path under a machine's own roots (POSIX or a Windows drive), not a repo-relative one.
+ROOTS = rb"work|home|root|tmp|usr|opt|mnt|var|srv|Users|private"
+ABSOLUTE_PATH = re.compile(rb"(?<![\w.~-])/(?:" + ROOTS + rb")/|[A-Za-z]:\\\\?(?:Users|Windows)")
+
+
+def _committed(*folders: str) -> list[Path]:
+    listed = subprocess.run(["git", "ls-files", *folders], cwd=ROOT, capture_output=True,
+                            text=True)
+    if listed.returncode != 0:  # not a git checkout: every file there
+        return [p for f in folders for p in (ROOT / f).rglob("*") if p.is_file()]
+    return [ROOT / line for line in listed.stdout.splitlines()]
+
+
+def test_committed_results_and_models_hold_no_absolute_path():
+    files = _committed("bench/results", "models")
+    assert len(files) > 10
+    offenders = {str(p.relative_to(ROOT)): m[0].decode(errors="replace") for p in files
+                 if (m := ABSOLUTE_PATH.search(p.read_bytes()))}
+    assert not offenders, offenders
+    assert ABSOLUTE_PATH.search(b'"command": "/work/venv/bin/python -m gcf_train"')
+    assert not ABSOLUTE_PATH.search(b'"command": "python -m gcf_train --config configs/x.toml"')
+
+
+def test_reading_accuracy_results_never_rewrites_them(tmp_path, monkeypatch):
+    path = ROOT / "bench" / "accuracy_results.py"
+    spec = importlib.util.spec_from_file_location("accuracy_results", path)
+    results = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(results)
+    monkeypatch.setattr(results, "PER_RUN", tmp_path)
+    old = {"data": "synth", "variant": "gcf", "seed": 0, "samples_per_s": 10.0}  # an old record
+    text = json.dumps(old) + "\n"
+    (tmp_path / "synth-gcf-s0.json").write_text(text)
+    assert results.load_runs() == [old]
+    assert (tmp_path / "synth-gcf-s0.json").read_text() == text

@@ -1,0 +1,94 @@
+"""The accuracy study's plan, and running one planned run (``gcf train``, then ``gcf eval``).
+
+Commands are written relative to the repository root (``python -m gcf_train ...``) and run from
+there, so that a committed record names no machine's paths.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+from gcf_rt.contract import VARIANTS
+from gcf_train.data.eth_ucy import SCENES
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = Path("runs") / "accuracy"  # relative to ROOT
+
+# Same epochs and hyperparameters for every variant of a scene (the preset's own settings).
+ETH_EPOCHS = 12
+SYNTH_EPOCHS = 8
+SYNTH_SEEDS = (0, 1, 2)
+# The question first (does GCF beat its Base?), on the scenes quickest to answer it.
+MAIN_PAIR = ("gcf", "base")
+FIRST_SCENES = ("zara1", "hotel")
+
+
+class Job(NamedTuple):
+    data: str  # a preset of configs/: "synth" or an ETH/UCY scene
+    variant: str
+    seed: int
+    overrides: list[str]
+
+    @property
+    def name(self) -> str:
+        return f"{self.data}-{self.variant}-s{self.seed}"
+
+
+def plan() -> list[Job]:
+    """Every run of the study, most important first."""
+    later_scenes = [s for s in SCENES if s not in FIRST_SCENES]
+    ablations = [v for v in VARIANTS if v not in MAIN_PAIR]
+    eth = lambda scenes, variants: [Job(s, v, 0, [f"train.epochs={ETH_EPOCHS}"])  # noqa: E731
+                                    for s in scenes for v in variants]
+    # Slowest first (K x K self-attention at K=100: about 2x the MAE variants), so that
+    # parallel workers finish together.
+    by_cost = sorted(VARIANTS, key=lambda v: VARIANTS[v][0] != "standard")
+    synth = [Job("synth", v, seed, [f"train.epochs={SYNTH_EPOCHS}", f"train.seed={seed}"])
+             for seed in SYNTH_SEEDS for v in by_cost]
+    return (eth(FIRST_SCENES, MAIN_PAIR) + eth(later_scenes, MAIN_PAIR)
+            + eth(FIRST_SCENES, ablations) + synth + eth(later_scenes, ablations))
+
+
+def commands(job: Job, threads: int) -> tuple[list[str], list[str]]:
+    """The train and eval command lines, relative to the repository root."""
+    run_dir = RUNS / job.name
+    # Threads change speed, not the hyperparameters, so they stay out of ``overrides``.
+    sets = [a for o in job.overrides + [f"train.threads={threads}"] for a in ("--set", o)]
+    train = ["python", "-m", "gcf_train", "train", "--config", f"configs/{job.data}.toml",
+             "--variant", job.variant, "--out", str(run_dir), "--resume", "--no-progress", *sets]
+    evaluate = ["python", "-m", "gcf_train", "eval", "--ckpt", str(run_dir / "best.pt"),
+                "--split", "test", "--json", str(run_dir / "test.json")]
+    return train, evaluate
+
+
+def run(job: Job, threads: int) -> dict:
+    """Train (resuming) and evaluate one job; its record, as `accuracy_results` stores it."""
+    run_dir = ROOT / RUNS / job.name
+    train, evaluate = commands(job, threads)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    log_path = run_dir / "train.log"  # one log per run: parallel runs must not interleave
+    print(f"start {job.name}: {' '.join(train)} (log: {log_path})", flush=True)
+    tic = time.time()
+    with log_path.open("a") as log_file:
+        def call(command: list[str]) -> None:  # "python" is the interpreter running this
+            subprocess.run([sys.executable, *command[1:]], check=True, cwd=ROOT, stdout=log_file,
+                           stderr=subprocess.STDOUT)
+        call(train)
+        wall = time.time() - tic
+        call(evaluate)
+    log = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    config = run_dir / "config.json"
+    return {"data": job.data, "variant": job.variant, "seed": job.seed,
+            "overrides": job.overrides, "threads": threads, "epochs": len(log),
+            "best_epoch": max(r["epoch"] for r in log if r["best"]),
+            "wall_s_this_session": wall, "train_s": sum(r["train_s"] for r in log),
+            "epoch_samples_per_s": [r["samples_per_s"] for r in log],
+            "val_curve": [{"epoch": r["epoch"], "minADE": r["val_minADE"],
+                           "minFDE": r["val_minFDE"]} for r in log],
+            "test": json.loads((run_dir / "test.json").read_text()),
+            "config": json.loads(config.read_text()) if config.is_file() else None,
+            "command": " ".join(train)}

@@ -1,0 +1,43 @@
+"""The accuracy study's records: one JSON per finished run, and the merged summary.
+
+Reading never rewrites a record.
+"""
+from __future__ import annotations
+
+import datetime as dt
+import json
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+PER_RUN = RESULTS / "accuracy"
+
+
+def record_path(name: str) -> Path:
+    return PER_RUN / f"{name}.json"
+
+
+def is_finished(name: str) -> bool:
+    return record_path(name).exists()
+
+
+def write_run(name: str, record: dict) -> Path:
+    PER_RUN.mkdir(parents=True, exist_ok=True)
+    path = record_path(name)
+    path.write_text(json.dumps(record, indent=1) + "\n")
+    return path
+
+
+def load_runs() -> list[dict]:
+    """Every finished run, by name."""
+    return [json.loads(path.read_text()) for path in sorted(PER_RUN.glob("*.json"))]
+
+
+def summary_stem(day: dt.date | None = None) -> Path:
+    """``bench/results/accuracy-<date>``: the merged runs (.json) and their report (.md)."""
+    return RESULTS / f"accuracy-{(day or dt.date.today()).isoformat()}"
+
+
+def write_summary(runs: list[dict], stem: Path) -> Path:
+    out = stem.with_suffix(".json")
+    out.write_text(json.dumps({"runs": runs}, indent=1) + "\n")
+    return out
