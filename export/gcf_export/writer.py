@@ -23,9 +23,10 @@ def trace_to_onnx(graph: InferenceGraph, opset: int) -> onnx.ModelProto:
     with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # tracer warnings about python values are expected
         path = Path(tmp) / "graph.onnx"
-        torch.onnx.export(graph, example_inputs(graph.model), str(path), input_names=list(INPUT_NAMES),
-                          output_names=outputs, dynamic_axes=dynamic, opset_version=opset,
-                          do_constant_folding=True, dynamo=False)
+        torch.onnx.export(graph, example_inputs(graph.model), str(path),
+                          input_names=list(INPUT_NAMES), output_names=outputs,
+                          dynamic_axes=dynamic, opset_version=opset, do_constant_folding=True,
+                          dynamo=False)
         return onnx.load(str(path), load_external_data=True)
 
 

@@ -32,6 +32,11 @@ INPUT_NAMES = (TARGET_OBS, NEIGHBOR_OBS, NEIGHBOR_MASK)
 OUTPUT_NAMES = (TRAJECTORIES, PROBABILITIES, MODE_INDICES)
 
 
+def input_shapes(t_obs: int, n_max: int) -> dict[str, tuple[int, ...]]:
+    """Each input's shape after the batch axis."""
+    return {TARGET_OBS: (t_obs, 2), NEIGHBOR_OBS: (n_max, t_obs, 2), NEIGHBOR_MASK: (n_max,)}
+
+
 def model_feed(inputs: NormalizedScenes) -> dict[str, np.ndarray]:
     """A session's input feed: `NormalizedScenes` fields carry the graph's input names."""
     feed = {name: getattr(inputs, name) for name in INPUT_NAMES}

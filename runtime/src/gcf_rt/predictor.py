@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from gcf_rt.arrays import scenes_from_arrays
-from gcf_rt.contract import (NEIGHBOR_MASK, NEIGHBOR_OBS, OUTPUT_NAMES, TARGET_OBS, check_top_k,
+from gcf_rt.contract import (NEIGHBOR_OBS, OUTPUT_NAMES, TARGET_OBS, check_top_k, input_shapes,
                              model_feed)
 from gcf_rt.errors import GcfError
 from gcf_rt.explain import Explanation, explain
@@ -153,9 +153,8 @@ class Predictor:
     def _check_scenes(self, scenes: Scenes) -> None:
         spec = self.metadata.spec
         n = len(scenes)
-        expected = {TARGET_OBS: (n, spec.t_obs, 2), NEIGHBOR_OBS: (n, spec.n_max, spec.t_obs, 2),
-                    NEIGHBOR_MASK: (n, spec.n_max)}
-        for name, shape in expected.items():
+        for name, dims in input_shapes(spec.t_obs, spec.n_max).items():
+            shape = (n, *dims)
             if getattr(scenes, name).shape != shape:
                 raise GcfError(f"scenes.{name} must be {list(shape)} for this model, got "
                                f"{list(getattr(scenes, name).shape)}")

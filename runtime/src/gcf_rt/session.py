@@ -7,8 +7,7 @@ from pathlib import Path
 
 import onnxruntime as ort
 
-from gcf_rt.contract import (INPUT_NAMES, NEIGHBOR_MASK, NEIGHBOR_OBS, OUTPUT_NAMES, TARGET_OBS,
-                             ModelMetadata)
+from gcf_rt.contract import INPUT_NAMES, OUTPUT_NAMES, ModelMetadata, input_shapes
 from gcf_rt.errors import GcfError
 
 log = logging.getLogger(__name__)
@@ -73,10 +72,7 @@ def _check_io(session: ort.InferenceSession, metadata: ModelMetadata, source: st
     if set(inputs) != set(INPUT_NAMES) or tuple(outputs[:len(OUTPUT_NAMES)]) != OUTPUT_NAMES:
         raise GcfError(f"model I/O {sorted(inputs)} -> {outputs} is not the gcf contract "
                        f"{list(INPUT_NAMES)} -> {list(OUTPUT_NAMES)}", path=source)
-    expected = {TARGET_OBS: (metadata.t_obs, 2),
-                NEIGHBOR_OBS: (metadata.n_max, metadata.t_obs, 2),
-                NEIGHBOR_MASK: (metadata.n_max,)}
-    for name, dims in expected.items():
+    for name, dims in input_shapes(metadata.t_obs, metadata.n_max).items():
         shape = tuple(inputs[name].shape[1:])
         fixed_mismatch = any(isinstance(d, int) and d != e for d, e in zip(shape, dims))
         if len(shape) != len(dims) or fixed_mismatch:
