@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import os
 import sys
-from dataclasses import replace
+from dataclasses import fields, replace
 from importlib import resources
 from pathlib import Path
 
@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from gcf_rt import GcfError, Predictor, Scenes, TrackTable, build_scenes, resample
-from gcf_rt.contract import ATTENTION_AXES
+from gcf_rt.contract import ATTENTION_AXES, DECODER_MAPS, ENCODER_MAPS
 from gcf_rt.explain import (EXPLANATION_JSON, NO_ATTENTION, SHIPPED_ATTENTION_MODEL,
-                            Explanation, agent_scene)
+                            DecoderAttention, EncoderAttention, Explanation, agent_scene)
 
 from rt_helpers import invoke_cli, run_cli
 
@@ -242,3 +242,9 @@ def test_cli_without_matplotlib_says_how_to_install(attention_model_path, sample
                       "--agent", "0", "--at", 2.8, "--out", tmp_path)
     assert done.returncode == 2
     assert "pip install 'gcf-rt[plot]'" in done.stderr
+
+
+def test_layer_fields_are_the_contract_map_names():
+    assert tuple(f.name for f in fields(EncoderAttention)) == ENCODER_MAPS
+    assert tuple(f.name for f in fields(DecoderAttention)) == DECODER_MAPS
+    assert set(ATTENTION_AXES) == set(ENCODER_MAPS + DECODER_MAPS)

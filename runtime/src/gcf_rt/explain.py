@@ -35,7 +35,6 @@ _OUTPUT_NAME = re.compile(rf"{ATTENTION_PREFIX}({ENCODER}|{DECODER})(\d+)_(\w+)"
 _LISTED_IDS = 8  # agent ids named in a "not in the tracks" message before "..."
 
 
-
 @dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly
 class EncoderAttention:
     """One encoder layer's maps over all K modes, by mode id, per head (None: not in the variant).
