@@ -61,3 +61,23 @@ def test_summary_replaces_only_the_generated_block(accuracy, tmp_path, monkeypat
     assert text.startswith("intro\n") and text.endswith(f"{accuracy.END}\nclosing words\n")
     assert "| fresher | table |" in text and "fresh |" not in text.replace("fresher", "")
     assert "stale" not in text and "accuracy-y.md" in text
+
+
+def test_plan_covers_every_variant_and_scene_with_repo_relative_commands():
+    spec = importlib.util.spec_from_file_location("accuracy_plan", SCRIPT.with_name(
+        "accuracy_plan.py"))
+    plan = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(plan)
+    from gcf_rt.contract import VARIANTS
+    from gcf_train.data.eth_ucy import SCENES
+
+    jobs = plan.plan()
+    assert len({job.name for job in jobs}) == len(jobs)
+    assert {(job.data, job.variant) for job in jobs} == {
+        (data, v) for data in (*SCENES, "synth") for v in VARIANTS}
+    root = SCRIPT.parents[1]
+    for job in jobs:
+        train, evaluate = plan.commands(job, 1)
+        assert train[0] == evaluate[0] == "python"
+        assert not any(arg.startswith("/") for arg in train + evaluate)
+        assert (root / train[train.index("--config") + 1]).is_file()
