@@ -164,7 +164,7 @@ class ModelMetadata:
         try:
             check_top_k(metadata.top_k, metadata.k_modes,
                         "top_k={top_k} must be between 1 and k_modes={limit}")
-            metadata.spec  # noqa: B018 - SceneSpec validates itself
+            metadata.spec  # noqa: B018 - building the SceneSpec validates it
         except GcfError as err:
             raise GcfError(err.reason, path=source) from None
         return metadata
