@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import os
 import sys
-from dataclasses import replace
+from dataclasses import fields, replace
 from importlib import resources
 from pathlib import Path
 
@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from gcf_rt import GcfError, Predictor, Scenes, TrackTable, build_scenes, resample
-from gcf_rt.contract import ATTENTION_AXES
+from gcf_rt.contract import ATTENTION_AXES, DECODER_MAPS, ENCODER_MAPS
 from gcf_rt.explain import (EXPLANATION_JSON, NO_ATTENTION, SHIPPED_ATTENTION_MODEL,
-                            Explanation, agent_scene)
+                            DecoderAttention, EncoderAttention, Explanation, agent_scene)
 
 from rt_helpers import invoke_cli, run_cli
 
@@ -265,3 +265,9 @@ def test_pairwise_mae_draws_its_k_by_k_map(explained, tmp_path):
     written, notes = write_figures(pairwise, 0, tmp_path)
     assert {"fig8_mae_pairs.png", "fig8_mae_modes.png", "fig8_mae_paths.png"} <= {
         p.name for p in written} and notes == []
+
+
+def test_layer_fields_are_the_contract_map_names():
+    assert tuple(f.name for f in fields(EncoderAttention)) == ENCODER_MAPS
+    assert tuple(f.name for f in fields(DecoderAttention)) == DECODER_MAPS
+    assert set(ATTENTION_AXES) == set(ENCODER_MAPS + DECODER_MAPS)

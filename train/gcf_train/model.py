@@ -8,6 +8,7 @@ import torch
 from torch import nn
 
 from gcf_rt.contract import DECODER, ENCODER, attention_map_key
+from gcf_rt.errors import GcfError
 from gcf_rt.spec import SceneSpec
 from gcf_train.config import ModelConfig
 from gcf_train.modules.hid import HierarchicalInteractionLayer
@@ -26,8 +27,9 @@ class GContextFormer(nn.Module):
     def __init__(self, config: ModelConfig, spec: SceneSpec, modes: torch.Tensor) -> None:
         super().__init__()
         if modes.shape != (config.k_modes, spec.t_pred, 2):
-            raise ValueError(f"modes shape {tuple(modes.shape)} != "
-                             f"({config.k_modes}, {spec.t_pred}, 2)")
+            raise GcfError(f"motion modes of shape {tuple(modes.shape)} do not fit the model: "
+                           f"expected (model.k_modes={config.k_modes}, scene.t_pred="
+                           f"{spec.t_pred}, 2)")
         self.config, self.spec = config, spec
         d, h, f, p = config.d_model, config.heads, config.ffn_mult, config.dropout
         self.register_buffer("modes", modes.float())

@@ -32,6 +32,11 @@ INPUT_NAMES = (TARGET_OBS, NEIGHBOR_OBS, NEIGHBOR_MASK)
 OUTPUT_NAMES = (TRAJECTORIES, PROBABILITIES, MODE_INDICES)
 
 
+def input_shapes(t_obs: int, n_max: int) -> dict[str, tuple[int, ...]]:
+    """Each input's shape after the batch axis."""
+    return {TARGET_OBS: (t_obs, 2), NEIGHBOR_OBS: (n_max, t_obs, 2), NEIGHBOR_MASK: (n_max,)}
+
+
 def model_feed(inputs: NormalizedScenes) -> dict[str, np.ndarray]:
     """A session's input feed: `NormalizedScenes` fields carry the graph's input names."""
     feed = {name: getattr(inputs, name) for name in INPUT_NAMES}
@@ -161,7 +166,7 @@ class ModelMetadata:
         try:
             check_top_k(metadata.top_k, metadata.k_modes,
                         "top_k={top_k} must be between 1 and k_modes={limit}")
-            metadata.spec  # noqa: B018 - SceneSpec validates itself
+            metadata.spec  # noqa: B018 - building the SceneSpec validates it
         except GcfError as err:
             raise GcfError(err.reason, path=source) from None
         return metadata
