@@ -18,13 +18,14 @@ from gcf_train.data.eth_ucy import SCENES
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = Path("runs") / "accuracy"  # relative to ROOT
 
-# Same epochs and hyperparameters for every variant of a scene (the preset's own settings).
-ETH_EPOCHS = 12
-SYNTH_EPOCHS = 8
-SYNTH_SEEDS = (0, 1, 2)
-# The question first (does GCF beat its Base?), on the scenes quickest to answer it.
+# Every run trains on its preset's own recipe and budget (configs/*.toml: epochs, patience,
+# schedule), the same for every variant of a data set. The previous study (12 epochs at a constant
+# 1e-3) is kept in bench/results/accuracy-v1/ and summarised in accuracy-2026-12-15.md.
+SEEDS = (0, 1, 2)
+# The question first (does GCF beat its Base?), then the ablations, then the seeds.
 MAIN_PAIR = ("gcf", "base")
-FIRST_SCENES = ("zara1", "hotel")
+FIRST_SCENES = ("zara1", "hotel")  # also the ones with 3 seeds and the ablations
+SYNTH = "synth"
 
 
 class Job(NamedTuple):
@@ -38,19 +39,24 @@ class Job(NamedTuple):
         return f"{self.data}-{self.variant}-s{self.seed}"
 
 
+def job(data: str, variant: str, seed: int) -> Job:
+    return Job(data, variant, seed, [f"train.seed={seed}"])
+
+
 def plan() -> list[Job]:
-    """Every run of the study, most important first."""
+    """Every run of the study, most important first: GCF and Base on the synthetic ramp and all
+    five scenes, then G-MAE and G-HID on the ramp, zara1 and hotel, then seeds 1 and 2 of those
+    three data sets (all four variants on the ramp, GCF and Base on the scenes); last, the
+    ablations on the other scenes."""
     later_scenes = [s for s in SCENES if s not in FIRST_SCENES]
     ablations = [v for v in VARIANTS if v not in MAIN_PAIR]
-    eth = lambda scenes, variants: [Job(s, v, 0, [f"train.epochs={ETH_EPOCHS}"])  # noqa: E731
-                                    for s in scenes for v in variants]
-    # Slowest first (K x K self-attention at K=100: about 2x the MAE variants), so that
-    # parallel workers finish together.
-    by_cost = sorted(VARIANTS, key=lambda v: VARIANTS[v][0] != "standard")
-    synth = [Job("synth", v, seed, [f"train.epochs={SYNTH_EPOCHS}", f"train.seed={seed}"])
-             for seed in SYNTH_SEEDS for v in by_cost]
-    return (eth(FIRST_SCENES, MAIN_PAIR) + eth(later_scenes, MAIN_PAIR)
-            + eth(FIRST_SCENES, ablations) + synth + eth(later_scenes, ablations))
+    seeded = (SYNTH, *FIRST_SCENES)
+    main = [job(d, v, 0) for d in (SYNTH, *FIRST_SCENES, *later_scenes) for v in MAIN_PAIR]
+    ablation = [job(d, v, 0) for d in seeded for v in ablations]
+    seeds = [job(d, v, seed) for seed in SEEDS[1:] for d in seeded
+             for v in (VARIANTS if d == SYNTH else MAIN_PAIR)]
+    rest = [job(d, v, 0) for d in later_scenes for v in ablations]
+    return main + ablation + seeds + rest
 
 
 def commands(job: Job, threads: int) -> tuple[list[str], list[str]]:

@@ -23,8 +23,10 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "forms"
 RUNS = Path("runs") / "forms"  # relative to ROOT, so that records hold no machine's paths
 
-# One short budget per data set (cosine decay over it), the same for every form.
-BUDGET = {"synth": ["train.epochs=6"], "univ": ["train.epochs=10"], "zara2": ["train.epochs=10"]}
+# One short budget per data set (cosine decay over it), the same for every form; zara2 keeps
+# every 3rd training window (they overlap heavily) so that a run costs about what univ's does.
+BUDGET = {"synth": ["train.epochs=6"], "univ": ["train.epochs=8"],
+          "zara2": ["train.epochs=8", "data.train_stride=3"]}
 RECIPE = ["train.lr_schedule=cosine", "train.warmup_epochs=1"]
 MAE_FORMS = ("literal", "dot")
 HID_NORMS = ("none", "layernorm")

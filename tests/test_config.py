@@ -12,7 +12,7 @@ from gcf_train.config import RunConfig, from_dict, load_config, parse_override, 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
-@pytest.mark.parametrize("preset", ["synth", "eth", "hotel", "univ", "zara1", "zara2", "smoke"])
+@pytest.mark.parametrize("preset", ["synth", "pedestrian", "eth", "hotel", "univ", "zara1", "zara2", "smoke"])
 def test_every_preset_loads(preset):
     config = load_config(CONFIGS / f"{preset}.toml")
     assert config.model.variant == "gcf"
@@ -84,3 +84,29 @@ def test_csv_source_reads_with_the_configured_columns(tmp_path):
                                 "data.time_unit=0.4"])
     scenes = load_split(config.data, SceneSpec(n_max=4), "train")
     assert len(scenes) == 2 * (25 - 8 - 12 + 1)
+
+
+def test_a_preset_builds_on_its_base_table_by_table(tmp_path):
+    (tmp_path / "recipe.toml").write_text('[train]\nepochs = 40\nlr = 5e-4\n[model]\nk_modes = 9\ntop_k = 5\n')
+    (tmp_path / "mine.toml").write_text('base = "recipe.toml"\n[train]\nepochs = 3\n')
+    config = load_config(tmp_path / "mine.toml", ["train.lr=1e-4"])
+    assert (config.train.epochs, config.train.lr, config.model.k_modes) == (3, 1e-4, 9)
+
+
+def test_the_scene_presets_share_the_pedestrian_recipe():
+    recipe = load_config(CONFIGS / "pedestrian.toml")
+    for scene, k in (("eth", 50), ("hotel", 90), ("univ", 50), ("zara1", 70), ("zara2", 50)):
+        config = load_config(CONFIGS / f"{scene}.toml")
+        assert config.data.held_out_scene == scene and config.model.k_modes == k
+        assert config.scene == recipe.scene
+        assert config.train.lr_schedule == recipe.train.lr_schedule == "cosine"
+    assert load_config(CONFIGS / "eth.toml").train.mode_segments == []
+
+
+@pytest.mark.parametrize("text, message", [('base = "loop.toml"\n', "in a loop"),
+                                           ("base = 3\n", "must be the file name"),
+                                           ('base = "missing.toml"\n', "no such config file")])
+def test_bad_bases_are_refused(tmp_path, text, message):
+    (tmp_path / "loop.toml").write_text(text)
+    with pytest.raises(GcfError, match=message):
+        load_config(tmp_path / "loop.toml")

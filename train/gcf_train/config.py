@@ -238,17 +238,34 @@ def parse_override(text: str) -> tuple[str, str, Any]:
     return section, key, value
 
 
+def read_preset(path: Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A preset's tables; a top-level ``base = "other.toml"`` (relative to this file) is read
+    first and this file's keys override it, table by table, so that presets sharing a recipe
+    state it once."""
+    if path.resolve() in _seen:
+        raise GcfError("presets include each other in a loop", path=str(path))
+    try:
+        values = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise GcfError("no such config file", path=str(path)) from None
+    except tomllib.TOMLDecodeError as err:
+        raise GcfError(f"not valid TOML: {err}", path=str(path)) from None
+    base = values.pop("base", None)
+    if base is None:
+        return values
+    if not isinstance(base, str):
+        raise GcfError(f"base = {base!r} must be the file name of another preset",
+                       path=str(path))
+    merged = read_preset(path.parent / base, _seen + (path.resolve(),))
+    for section, body in values.items():  # a non-table is left for from_dict to refuse
+        merged[section] = {**merged.get(section, {}), **body} if isinstance(body, dict) else body
+    return merged
+
+
 def load_config(path: str | Path | None, overrides: list[str] = (),
                 variant: str | None = None) -> RunConfig:
     """Read a TOML preset (or the defaults), apply a variant and ``--set`` overrides."""
-    values: dict[str, dict[str, Any]] = {}
-    if path is not None:
-        try:
-            values = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise GcfError("no such config file", path=str(path)) from None
-        except tomllib.TOMLDecodeError as err:
-            raise GcfError(f"not valid TOML: {err}", path=str(path)) from None
+    values = {} if path is None else read_preset(Path(path))
     if variant is not None:
         if variant not in VARIANTS:
             raise GcfError(f"unknown variant {variant!r}{_hint(variant, VARIANTS)}; "
