@@ -1,0 +1,93 @@
+"""How much the MAE's attention and the HID's neighbour context reach the tokens, per checkpoint.
+
+For each MAE layer: the median over scenes and modes of ||attention branch|| / ||token||, where
+the branch is what the layer adds before its residual LayerNorm (the projected eq. 10 output).
+For each HID layer: the median of ||lambda G^neig|| / ||c_k|| (eq. 15) and the mean gate g_k
+(eq. 17; 1 = only the standard path). Measured on up to 512 validation scenes of the
+checkpoint's own data.
+
+    python bench/form_diagnostics.py runs/forms/*/best.pt   # prints, and writes --json if given
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gcf_rt.contract import DECODER, GATE, attention_map_key
+from gcf_rt.scene import normalize
+from gcf_train.checkpoint import load_checkpoint
+from gcf_train.data.sources import load_split
+from gcf_train.modules.hid import HierarchicalInteractionLayer
+from gcf_train.modules.mae import MotionAwareEncoderLayer
+
+SCENES = 512
+
+
+def ratio(numerator: torch.Tensor, denominator: torch.Tensor) -> float:
+    return float(torch.median(numerator.norm(dim=-1) / denominator.norm(dim=-1)))
+
+
+@torch.inference_mode()
+def diagnose(path: Path) -> dict:
+    ckpt = load_checkpoint(path)
+    model = ckpt.model.eval()
+    val = load_split(ckpt.config.data, ckpt.spec, "val")
+    pick = np.random.default_rng(0).permutation(len(val))[:SCENES]
+    scenes = normalize(val.take(np.sort(pick)))
+    seen: dict[str, torch.Tensor] = {}
+
+    def keep(key: str, argument: bool = False):
+        """A hook storing a module's first input (``argument``) or its output under ``key``."""
+        if argument:
+            return lambda _module, args: seen.update({key: args[0]})
+        return lambda _module, _args, out: seen.update({key: out})
+
+    handles = []
+    for i, layer in enumerate(model.encoder):
+        if isinstance(layer, MotionAwareEncoderLayer):
+            handles += [layer.register_forward_pre_hook(keep(f"encoder{i}_token", True)),
+                        layer.out.register_forward_hook(keep(f"encoder{i}_branch"))]
+    for i, layer in enumerate(model.decoder):
+        if isinstance(layer, HierarchicalInteractionLayer):
+            handles += [layer.register_forward_pre_hook(keep(f"decoder{i}_mode", True)),
+                        layer.context_norm.register_forward_hook(keep(f"decoder{i}_context"))]
+    *_, maps = model.predict(*(torch.from_numpy(a) for a in (
+        scenes.target_obs, scenes.neighbor_obs, scenes.neighbor_mask)), ckpt.config.model.top_k)
+    for handle in handles:
+        handle.remove()
+    found: dict[str, float] = {}
+    for i, layer in enumerate(model.encoder):
+        if f"encoder{i}_token" in seen:
+            found[f"encoder{i}_branch_over_token"] = ratio(seen[f"encoder{i}_branch"],
+                                                           seen[f"encoder{i}_token"])
+    for i, layer in enumerate(model.decoder):
+        if f"decoder{i}_mode" in seen:
+            modes = seen[f"decoder{i}_mode"]
+            shift = (layer.fusion_weight * seen[f"decoder{i}_context"]).expand_as(modes)
+            found[f"decoder{i}_lambda_context_over_mode"] = ratio(shift, modes)
+            found[f"decoder{i}_gate_mean"] = float(maps[attention_map_key(DECODER, i, GATE)].mean())
+            found[f"decoder{i}_lambda"] = float(layer.fusion_weight)
+    model_config = ckpt.config.model
+    return {"checkpoint": str(path), "variant": model_config.variant,
+            "mae_attention": model_config.mae_attention,
+            "hid_context_norm": model_config.hid_context_norm, **found}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoints", nargs="+", type=Path)
+    parser.add_argument("--json", type=Path, help="Write the rows here.")
+    args = parser.parse_args()
+    rows = [diagnose(path) for path in args.checkpoints]
+    for row in rows:
+        print(json.dumps(row))
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
