@@ -31,6 +31,7 @@ add_library(gcf
   src/predictor.cpp
   src/python_format.cpp
   src/track_csv.cpp
+  src/track_prediction.cpp
   src/workspace.cpp)
 add_library(gcf::gcf ALIAS gcf)
 target_include_directories(gcf PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")

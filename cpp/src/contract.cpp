@@ -160,6 +160,15 @@ void drop_duplicates(TrackTable& table) {
 
 }  // namespace
 
+std::optional<std::string> time_problem(double seconds) {
+    if (!std::isfinite(seconds)) return "not a finite number (" + detail::py_str(seconds) + ")";
+    if (std::fabs(seconds) > kMaxTimeS) {
+        return "time " + detail::py_g(seconds) + " s is more than " + detail::py_g(kMaxTimeS) +
+               " s from 0";
+    }
+    return std::nullopt;
+}
+
 TrackTable table_from_rows(std::vector<double> time, const std::vector<std::string>& agent,
                            std::vector<Point> xy, std::string source,
                            std::vector<std::int64_t> lines) {
@@ -173,44 +182,67 @@ TrackTable table_from_rows(std::vector<double> time, const std::vector<std::stri
         lines.resize(time.size());
         std::iota(lines.begin(), lines.end(), std::int64_t{1});
     }
-    const auto check_finite = [&](const char* field, auto value_of) {
-        for (std::size_t i = 0; i < time.size(); ++i) {
-            const double v = value_of(i);
+    for (std::size_t i = 0; i < time.size(); ++i) {  // the first bad row; time, x, y within it
+        if (const auto problem = time_problem(time[i])) throw Error(*problem, source, lines[i], "time");
+        for (const auto& [field, v] : {std::pair{"x", xy[i].x}, std::pair{"y", xy[i].y}}) {
             if (!std::isfinite(v)) {
                 throw Error("not a finite number (" + detail::py_str(v) + ")", source, lines[i],
                             field);
             }
         }
-    };
-    check_finite("time", [&](std::size_t i) { return time[i]; });
-    check_finite("x", [&](std::size_t i) { return xy[i].x; });
-    check_finite("y", [&](std::size_t i) { return xy[i].y; });
-
-    TrackTable table;
-    std::map<std::string, std::int64_t> codes;  // np.unique: sorted ids, byte order
-    for (const auto& id : agent) codes.emplace(id, 0);
-    for (auto& [id, code] : codes) {
-        code = static_cast<std::int64_t>(table.agent_names.size());
-        table.agent_names.push_back(id);
     }
-    table.agent.reserve(agent.size());
-    for (const auto& id : agent) table.agent.push_back(codes.at(id));
-    table.time = std::move(time);
-    table.xy = std::move(xy);
-    table.line = std::move(lines);
-    table.source = std::move(source);
-    drop_duplicates(table);
-    return table;
+    TrackTable rows;
+    std::map<std::string, std::int64_t> codes;
+    std::vector<std::string> names;
+    rows.agent.reserve(agent.size());
+    for (const auto& id : agent) {
+        const auto [it, added] = codes.try_emplace(id, static_cast<std::int64_t>(names.size()));
+        if (added) names.push_back(id);
+        rows.agent.push_back(it->second);
+    }
+    rows.time = std::move(time);
+    rows.xy = std::move(xy);
+    rows.line = std::move(lines);
+    rows.source = std::move(source);
+    return table_from_codes(std::move(rows), std::move(names));
+}
+
+TrackTable table_from_codes(TrackTable rows, std::vector<std::string> names) {
+    std::vector<std::size_t> by_name(names.size());
+    std::iota(by_name.begin(), by_name.end(), std::size_t{0});
+    // np.unique's order: sorted ids, which for UTF-8 byte order is code point order.
+    std::sort(by_name.begin(), by_name.end(),
+              [&](std::size_t a, std::size_t b) { return names[a] < names[b]; });
+    std::vector<std::int64_t> rank(names.size());
+    rows.agent_names.clear();
+    for (std::size_t r = 0; r < by_name.size(); ++r) {
+        rank[by_name[r]] = static_cast<std::int64_t>(r);
+        rows.agent_names.push_back(std::move(names[by_name[r]]));
+    }
+    for (std::int64_t& code : rows.agent) code = rank[static_cast<std::size_t>(code)];
+    rows.dropped_duplicates = 0;
+    drop_duplicates(rows);
+    return rows;
+}
+
+void check_sampling(const TrackTable& table, double dt, std::optional<double> dt_in) {
+    if (dt_in && !(*dt_in > 0 && std::isfinite(*dt_in))) {
+        throw Error("input sampling interval must be a positive number of seconds, got " +
+                        detail::py_str(*dt_in),
+                    std::nullopt, std::nullopt, "dt_in");
+    }
+    for (const auto interval : {dt_in, table.median_interval()}) {
+        if (interval && is_gap(*interval, dt)) {
+            throw Error("input is sampled every " + detail::py_g(*interval) +
+                            " s, coarser than the model step " + detail::py_g(dt) +
+                            " s; check --time-unit (seconds per time unit) and --dt-in",
+                        table.source);
+        }
+    }
 }
 
 GridTracks resample(const TrackTable& table, double dt, std::optional<double> dt_in) {
-    if (!dt_in) dt_in = table.median_interval();
-    if (dt_in && is_gap(*dt_in, dt)) {
-        throw Error("input is sampled every " + detail::py_g(*dt_in) +
-                        " s, coarser than the model step " + detail::py_g(dt) +
-                        " s; check --time-unit (seconds per time unit) and --dt-in",
-                    table.source);
-    }
+    check_sampling(table, dt, dt_in);
     const auto order = agent_time_order(table.time, table.agent);
     std::vector<double> t;
     std::vector<Point> p;

@@ -58,12 +58,14 @@ bool all_finite(const float* values, std::size_t n) {
 }  // namespace
 
 struct Predictor::Impl {
-    Impl(const std::string& path, const Options& options) : model(path, options), pool(model) {}
+    Impl(const std::string& path, const Options& options)
+        : options(options), model(path, options), pool(model) {}
 
     // One Run over scenes [first, first + count) of a validated range; count <= batch_limit.
     void run_chunk(const Scene* scenes, std::size_t first, std::size_t count, Prediction* out,
                    int top_k, CallTimings& timings);
 
+    Options options;
     detail::ModelSession model;
     detail::WorkspacePool pool;
 };
@@ -146,6 +148,9 @@ const SceneSpec& Predictor::spec() const {
 }
 int Predictor::modes() const {
     return impl_->model.metadata.top_k;
+}
+const Options& Predictor::options() const {
+    return impl_->options;
 }
 
 Prediction Predictor::predict(const Scene& scene, int top_k) const {

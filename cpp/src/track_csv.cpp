@@ -11,7 +11,9 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <deque>
 #include <iterator>
+#include <unordered_map>
 #include <sstream>
 #include <utility>
 #include <vector>
@@ -27,6 +29,7 @@ struct Row {
     std::vector<std::string> cells;
 };
 
+// The whitespace both runtimes strip (text_rows.SPACE); everything else is data.
 bool is_space(char c) {
     return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\v' || c == '\f';
 }
@@ -42,24 +45,98 @@ bool is_blank(std::string_view s) {
     return std::all_of(s.begin(), s.end(), [](char c) { return is_space(c); });
 }
 
-// str.splitlines() for the ASCII line boundaries (\n, \r\n, \r, \v, \f, \x1c-\x1e).
-std::vector<std::string> split_lines(const std::string& text) {
-    std::vector<std::string> lines;
-    std::string current;
-    for (std::size_t i = 0; i < text.size(); ++i) {
-        const char c = text[i];
-        if (c == '\n' || c == '\r' || c == '\v' || c == '\f' || c == '\x1c' || c == '\x1d' ||
-            c == '\x1e') {
-            if (c == '\r' && i + 1 < text.size() && text[i + 1] == '\n') ++i;
-            lines.push_back(std::move(current));
-            current.clear();
-        } else {
-            current += c;
-        }
+// Length of the valid UTF-8 sequence at text[i] (strict, as Python's decoder: no overlong
+// forms, no surrogates, nothing above U+10FFFF), or 0.
+std::size_t utf8_sequence(std::string_view text, std::size_t i) {
+    const auto byte = [&](std::size_t k) { return static_cast<unsigned char>(text[i + k]); };
+    const unsigned c = byte(0);
+    if (c < 0x80) return 1;
+    std::size_t len = 0;
+    unsigned lo = 0x80, hi = 0xBF;  // allowed range of the second byte
+    if (c >= 0xC2 && c <= 0xDF) {
+        len = 2;
+    } else if (c >= 0xE0 && c <= 0xEF) {
+        len = 3;
+        if (c == 0xE0) lo = 0xA0;
+        if (c == 0xED) hi = 0x9F;
+    } else if (c >= 0xF0 && c <= 0xF4) {
+        len = 4;
+        if (c == 0xF0) lo = 0x90;
+        if (c == 0xF4) hi = 0x8F;
+    } else {
+        return 0;
     }
-    if (!current.empty()) lines.push_back(std::move(current));
-    return lines;
+    if (i + len > text.size() || byte(1) < lo || byte(1) > hi) return 0;
+    for (std::size_t k = 2; k < len; ++k) {
+        if ((byte(k) >> 6) != 0x2) return 0;
+    }
+    return len;
 }
+
+// The file's lines, without terminators: they end at \n, \r\n or \r only (text_rows._lines).
+class LineReader {
+public:
+    explicit LineReader(const std::string& path) : path_(path) {
+        std::error_code ec;
+        if (!std::filesystem::exists(path, ec)) throw Error("no such file", path);
+        if (std::filesystem::is_directory(path, ec)) throw Error("cannot read: is a directory", path);
+        in_.open(path, std::ios::binary);
+        if (!in_) throw Error("cannot read: " + std::string(std::strerror(errno)), path);
+    }
+
+    // The next line and its number; false at the end of the file.
+    bool next(std::string& line, long long& number) {
+        while (pending_.empty()) {
+            if (!std::getline(in_, raw_)) {
+                if (in_.bad()) throw Error("cannot read: " + std::string(std::strerror(errno)), path_);
+                return false;
+            }
+            const bool ends_line = !in_.eof();
+            if (first_ && raw_.compare(0, 3, "\xEF\xBB\xBF") == 0) raw_.erase(0, 3);  // utf-8-sig
+            first_ = false;
+            check_utf8(ends_line);
+            split(ends_line);
+        }
+        line = std::move(pending_.front());
+        pending_.pop_front();
+        number = ++number_;
+        return true;
+    }
+
+private:
+    void check_utf8(bool ends_line) {
+        for (std::size_t i = 0; i < raw_.size();) {
+            const std::size_t len = utf8_sequence(raw_, i);
+            if (len == 0) {
+                throw Error("cannot read: not UTF-8 text (byte " + std::to_string(offset_ + i) + ")",
+                            path_);
+            }
+            i += len;
+        }
+        offset_ += raw_.size() + (ends_line ? 1 : 0);
+    }
+
+    void split(bool ends_line) {
+        std::string_view text = raw_;
+        if (ends_line && !text.empty() && text.back() == '\r') text.remove_suffix(1);  // \r\n
+        std::size_t from = 0;
+        for (std::size_t r = text.find('\r'); r != std::string_view::npos;
+             r = text.find('\r', from)) {
+            pending_.emplace_back(text.substr(from, r - from));
+            from = r + 1;
+        }
+        // After a final "\r" that ends the file, nothing follows: no empty last line.
+        if (ends_line || from < text.size()) pending_.emplace_back(text.substr(from));
+    }
+
+    std::string path_;
+    std::ifstream in_;
+    std::string raw_;
+    std::deque<std::string> pending_;
+    long long number_ = 0;
+    std::size_t offset_ = 0;
+    bool first_ = true;
+};
 
 // One line of Python's csv.reader (default dialect: '"' quotes, doubled to escape).
 std::vector<std::string> split_delimited(const std::string& line, char delimiter) {
@@ -95,25 +172,13 @@ std::vector<std::string> split_whitespace(const std::string& line) {
     return cells;
 }
 
-std::vector<Row> split_rows(const std::string& text, std::optional<char> delimiter) {
-    const auto lines = split_lines(text);
-    if (!delimiter) {
-        const auto first = std::find_if(lines.begin(), lines.end(),
-                                        [](const std::string& l) { return !is_blank(l); });
-        const std::string head = first == lines.end() ? "" : *first;
-        delimiter = head.find(',') != std::string::npos    ? ','
-                    : head.find('\t') != std::string::npos ? '\t'
-                                                           : ' ';
-    }
-    std::vector<Row> rows;
-    for (std::size_t i = 0; i < lines.size(); ++i) {
-        auto cells =
-            *delimiter == ' ' ? split_whitespace(lines[i]) : split_delimited(lines[i], *delimiter);
-        const bool any = std::any_of(cells.begin(), cells.end(),
-                                     [](const std::string& c) { return !is_blank(c); });
-        if (any) rows.push_back({static_cast<long long>(i + 1), std::move(cells)});
-    }
-    return rows;
+// The cells of one line, or nothing for a blank one.
+std::vector<std::string> split_row(const std::string& line, char delimiter) {
+    auto cells = delimiter == ' ' ? split_whitespace(line) : split_delimited(line, delimiter);
+    const bool any = std::any_of(cells.begin(), cells.end(),
+                                 [](const std::string& c) { return !is_blank(c); });
+    if (!any) cells.clear();
+    return cells;
 }
 
 // Python's float(cell): surrounding whitespace, a sign, decimal digits with single underscores
@@ -146,60 +211,86 @@ std::optional<double> parse_float(const std::string& cell) {
     return value;
 }
 
-std::vector<double> parse_floats(const std::vector<Row>& rows, std::size_t column,
-                                 const std::string& source, const std::string& field) {
-    std::vector<double> values;
-    values.reserve(rows.size());
-    for (const Row& row : rows) {
-        const auto value = parse_float(row.cells[column]);
-        if (!value) {
-            throw Error("not a number (" + detail::py_repr(strip(row.cells[column])) + ")", source,
-                        row.line, field);
-        }
-        values.push_back(*value);
+// A number cell: not a number, or not finite, are refused naming the row.
+double number_cell(const Row& row, std::size_t column, const std::string& source,
+                   const std::string& field) {
+    const auto value = parse_float(row.cells[column]);
+    if (!value) {
+        throw Error("not a number (" + detail::py_repr(strip(row.cells[column])) + ")", source,
+                    row.line, field);
     }
-    for (std::size_t i = 0; i < rows.size(); ++i) {
-        if (!std::isfinite(values[i])) {
-            throw Error("not a finite number (" + strip(rows[i].cells[column]) + ")", source,
-                        rows[i].line, field);
-        }
+    if (!std::isfinite(*value)) {
+        throw Error("not a finite number (" + strip(row.cells[column]) + ")", source, row.line,
+                    field);
     }
-    return values;
+    return *value;
 }
 
-// The position of the first byte that is not valid UTF-8, or npos.
-std::size_t invalid_utf8_at(const std::string& text) {
-    for (std::size_t i = 0; i < text.size();) {
-        const auto c = static_cast<unsigned char>(text[i]);
-        const std::size_t len = c < 0x80           ? 1
-                                : (c >> 5) == 0x6  ? 2
-                                : (c >> 4) == 0xE  ? 3
-                                : (c >> 3) == 0x1E ? 4
-                                                   : 0;
-        if (len == 0 || i + len > text.size()) return i;
-        for (std::size_t k = 1; k < len; ++k) {
-            if ((static_cast<unsigned char>(text[i + k]) >> 6) != 0x2) return i;
-        }
-        i += len;
+// Rows to compact columns, ids interned as they come (text_rows/_ChunkParser): the first bad
+// row in file order is refused; within a row: field count, time, x, y, agent id.
+class RowParser {
+public:
+    RowParser(const ColumnMap& columns, const std::vector<std::string>& names,
+              std::optional<long long> header_line, double time_unit, std::string source)
+        : columns_(columns), width_(names.size()), time_unit_(time_unit),
+          source_(std::move(source)) {
+        const auto column_of = [&](const std::string& field, std::optional<long long> line) {
+            const auto it = std::find(names.begin(), names.end(), field);
+            if (it == names.end()) {
+                throw Error("missing column (have " + detail::py_repr(names) + ")", source_, line,
+                            field);
+            }
+            return static_cast<std::size_t>(it - names.begin());
+        };
+        time_ = column_of(columns.time, header_line);
+        agent_ = column_of(columns.agent, header_line);
+        x_ = column_of(columns.x, header_line);
+        y_ = column_of(columns.y, header_line);
     }
-    return std::string::npos;
-}
 
-std::string read_text(const std::string& path) {
-    std::error_code ec;
-    if (!std::filesystem::exists(path, ec)) throw Error("no such file", path);
-    if (std::filesystem::is_directory(path, ec)) throw Error("cannot read: is a directory", path);
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw Error("cannot read: " + std::string(std::strerror(errno)), path);
-    std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-    if (in.bad()) throw Error("cannot read: " + std::string(std::strerror(errno)), path);
-    if (text.compare(0, 3, "\xEF\xBB\xBF") == 0) text.erase(0, 3);  // utf-8-sig
-    const std::size_t bad = invalid_utf8_at(text);
-    if (bad != std::string::npos) {
-        throw Error("cannot read: not UTF-8 text (byte " + std::to_string(bad) + ")", path);
+    void add(const Row& row) {
+        if (row.cells.size() != width_) {
+            throw Error("expected " + std::to_string(width_) + " fields, found " +
+                            std::to_string(row.cells.size()),
+                        source_, row.line);
+        }
+        const double seconds = number_cell(row, time_, source_, columns_.time) * time_unit_;
+        if (const auto problem = time_problem(seconds)) {
+            throw Error(*problem, source_, row.line, columns_.time);
+        }
+        const double x = number_cell(row, x_, source_, columns_.x);
+        const double y = number_cell(row, y_, source_, columns_.y);
+        std::string id = strip(row.cells[agent_]);
+        if (id.empty()) throw Error("empty agent id", source_, row.line, columns_.agent);
+        const auto [it, added] = codes_.try_emplace(std::move(id), names_.size());
+        if (added) names_.push_back(&it->first);
+        table_.time.push_back(seconds);
+        table_.agent.push_back(it->second);
+        table_.xy.push_back({x, y});
+        table_.line.push_back(row.line);
     }
-    return text;
-}
+
+    TrackTable table() && {
+        std::vector<std::string> names;
+        for (const std::string* name : names_) names.push_back(*name);
+        table_.source = source_;
+        try {
+            return table_from_codes(std::move(table_), std::move(names));
+        } catch (const Error& err) {  // the internal field name, as the file names it
+            const auto field = err.field() == "time" ? columns_.time : err.field();
+            throw Error(err.reason(), err.path(), err.line(), field);
+        }
+    }
+
+private:
+    ColumnMap columns_;
+    std::size_t width_, time_ = 0, agent_ = 0, x_ = 0, y_ = 0;
+    double time_unit_;
+    std::string source_;
+    std::unordered_map<std::string, std::int64_t> codes_;
+    std::vector<const std::string*> names_;  // first-seen order; keys of codes_ (stable)
+    TrackTable table_;
+};
 
 }  // namespace
 
@@ -209,64 +300,42 @@ TrackTable read_tracks_csv(const std::string& path, const ColumnMap& columns, do
         throw Error("time unit must be a positive number of seconds, got " +
                     detail::py_str(time_unit));
     }
-    const std::string source = path;
-    std::vector<Row> rows = split_rows(read_text(path), delimiter);
+    LineReader lines(path);
+    std::string text;
+    long long number = 0;
+    // The next non-blank row, or nullopt at the end; the delimiter is sniffed from the first.
+    const auto next_row = [&]() -> std::optional<Row> {
+        while (lines.next(text, number)) {
+            if (!delimiter) {
+                if (is_blank(text)) continue;
+                delimiter = text.find(',') != std::string::npos    ? ','
+                            : text.find('\t') != std::string::npos ? '\t'
+                                                                    : ' ';
+            }
+            auto cells = split_row(text, *delimiter);
+            if (!cells.empty()) return Row{number, std::move(cells)};
+        }
+        return std::nullopt;
+    };
     std::vector<std::string> names;
+    std::vector<Row> held;  // without a header, every row (the widest sets the width)
     if (header) {
-        if (rows.empty()) throw Error("empty file, expected a header row", source, 1);
-        for (const auto& name : rows.front().cells) names.push_back(strip(name));
-        rows.erase(rows.begin());
+        const auto first = next_row();
+        if (!first) throw Error("empty file, expected a header row", path, 1);
+        for (const auto& name : first->cells) names.push_back(strip(name));
     } else {
         std::size_t width = 0;
-        for (const Row& row : rows) width = std::max(width, row.cells.size());
+        while (auto row = next_row()) {
+            width = std::max(width, row->cells.size());
+            held.push_back(std::move(*row));
+        }
         for (std::size_t i = 0; i < width; ++i) names.push_back(std::to_string(i));
     }
-    const auto column_of = [&](const std::string& field) {
-        const auto it = std::find(names.begin(), names.end(), field);
-        if (it == names.end()) {
-            throw Error("missing column (have " + detail::py_repr(names) + ")", source,
-                        header ? std::optional<long long>(1) : std::nullopt, field);
-        }
-        return static_cast<std::size_t>(it - names.begin());
-    };
-    const std::size_t time_col = column_of(columns.time), agent_col = column_of(columns.agent),
-                      x_col = column_of(columns.x), y_col = column_of(columns.y);
-    for (const Row& row : rows) {
-        if (row.cells.size() != names.size()) {
-            throw Error("expected " + std::to_string(names.size()) + " fields, found " +
-                            std::to_string(row.cells.size()),
-                        source, row.line);
-        }
-    }
-    std::vector<double> time = parse_floats(rows, time_col, source, columns.time);
-    const std::vector<double> x = parse_floats(rows, x_col, source, columns.x);
-    const std::vector<double> y = parse_floats(rows, y_col, source, columns.y);
-    std::vector<std::string> agent;
-    std::vector<std::int64_t> lines;
-    agent.reserve(rows.size());
-    for (const Row& row : rows) {
-        agent.push_back(strip(row.cells[agent_col]));
-        if (agent.back().empty()) throw Error("empty agent id", source, row.line, columns.agent);
-        lines.push_back(row.line);
-    }
-    std::vector<Point> xy(rows.size());
-    for (std::size_t i = 0; i < rows.size(); ++i) {
-        time[i] *= time_unit;
-        xy[i] = {x[i], y[i]};
-    }
-    try {
-        return table_from_rows(std::move(time), agent, std::move(xy), source, std::move(lines));
-    } catch (const Error& err) {
-        // Re-label internal field names with the file's own column names.
-        std::optional<std::string> field = err.field();
-        if (field == "time")
-            field = columns.time;
-        else if (field == "x")
-            field = columns.x;
-        else if (field == "y")
-            field = columns.y;
-        throw Error(err.reason(), err.path(), err.line(), field);
-    }
+    RowParser parser(columns, names, header ? std::optional<long long>(1) : std::nullopt,
+                     time_unit, path);
+    for (const Row& row : held) parser.add(row);
+    while (auto row = next_row()) parser.add(*row);
+    return std::move(parser).table();
 }
 
 }  // namespace gcf

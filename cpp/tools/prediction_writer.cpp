@@ -1,8 +1,12 @@
 #include "prediction_writer.hpp"
 
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 
@@ -96,30 +100,26 @@ std::string json_string(const std::string& text) {
     return out + "\"";
 }
 
-void write_csv(const std::vector<SceneOutput>& scenes, double dt, double time_unit,
-               std::ostream& out) {
-    out << "agent_id,t0,mode,probability,step,t,x,y\n";
-    for (const SceneOutput& scene : scenes) {
-        const Prediction& p = *scene.prediction;
-        const double t0 = static_cast<double>(scene.step) * dt / time_unit;
-        const std::string id = csv_field(*scene.agent_id), t0_text = format_number(t0);
-        for (int m = 0; m < p.modes; ++m) {
-            const std::string prob = format_number(p.probabilities[m]);
-            const Point* traj = p.mode(m);
-            for (int s = 1; s <= p.steps; ++s) {
-                out << id << ',' << t0_text << ',' << m << ',' << prob << ',' << s << ','
-                    << format_number(t0 + s * dt / time_unit) << ',' << format_number(traj[s - 1].x)
-                    << ',' << format_number(traj[s - 1].y) << '\n';
-            }
+void write_csv_scene(const std::string& agent_id, std::int64_t step, const Prediction& p,
+                     double dt, double time_unit, std::ostream& out) {
+    const double t0 = static_cast<double>(step) * dt / time_unit;
+    const std::string id = csv_field(agent_id), t0_text = format_number(t0);
+    for (int m = 0; m < p.modes; ++m) {
+        const std::string prob = format_number(p.probabilities[m]);
+        const Point* traj = p.mode(m);
+        for (int s = 1; s <= p.steps; ++s) {
+            out << id << ',' << t0_text << ',' << m << ',' << prob << ',' << s << ','
+                << format_number(t0 + s * dt / time_unit) << ',' << format_number(traj[s - 1].x)
+                << ',' << format_number(traj[s - 1].y) << '\n';
         }
     }
 }
 
-// json.dump(document, indent=1): one value per line, nested one space deeper.
-void write_json(const std::vector<SceneOutput>& scenes, double dt, double time_unit,
-                std::ostream& out) {
+// One scene of json.dump(document, indent=1): one value per line, two levels deep.
+void write_json_scene(const std::string& agent_id, std::int64_t step, const Prediction& p,
+                      double dt, double time_unit, std::ostream& out) {
     using detail::py_str;
-    const auto list = [&](const std::string& pad, const Prediction& p, int m, auto value_of) {
+    const auto list = [&](const std::string& pad, int m, auto value_of) {
         out << "[\n";
         for (int s = 0; s < p.steps; ++s) {
             out << pad << ' ' << py_str(value_of(p.mode(m)[s], s))
@@ -127,51 +127,127 @@ void write_json(const std::vector<SceneOutput>& scenes, double dt, double time_u
         }
         out << pad << "]";
     };
-    out << "{\n \"time_unit\": " << py_str(time_unit) << ",\n \"dt\": " << py_str(dt)
-        << ",\n \"predictions\": [";
-    for (std::size_t i = 0; i < scenes.size(); ++i) {
-        const Prediction& p = *scenes[i].prediction;
-        const double t0 = static_cast<double>(scenes[i].step) * dt / time_unit;
-        out << (i ? ",\n" : "\n") << "  {\n   \"agent_id\": " << json_string(*scenes[i].agent_id)
-            << ",\n   \"t0\": " << py_str(t0) << ",\n   \"modes\": [";
-        for (int m = 0; m < p.modes; ++m) {
-            out << (m ? ",\n" : "\n") << "    {\n     \"mode\": " << m
-                << ",\n     \"probability\": " << py_str(p.probabilities[m])
-                << ",\n     \"mode_index\": " << p.mode_indices[m] << ",\n     \"t\": ";
-            list("     ", p, m, [&](Point, int s) { return t0 + (s + 1) * dt / time_unit; });
-            out << ",\n     \"x\": ";
-            list("     ", p, m, [](Point q, int) { return q.x; });
-            out << ",\n     \"y\": ";
-            list("     ", p, m, [](Point q, int) { return q.y; });
-            out << "\n    }";
-        }
-        out << (p.modes ? "\n   ]" : "]") << "\n  }";
+    const double t0 = static_cast<double>(step) * dt / time_unit;
+    out << "  {\n   \"agent_id\": " << json_string(agent_id) << ",\n   \"t0\": " << py_str(t0)
+        << ",\n   \"modes\": [";
+    for (int m = 0; m < p.modes; ++m) {
+        out << (m ? ",\n" : "\n") << "    {\n     \"mode\": " << m
+            << ",\n     \"probability\": " << py_str(p.probabilities[m])
+            << ",\n     \"mode_index\": " << p.mode_indices[m] << ",\n     \"t\": ";
+        list("     ", m, [&](Point, int s) { return t0 + (s + 1) * dt / time_unit; });
+        out << ",\n     \"x\": ";
+        list("     ", m, [](Point q, int) { return q.x; });
+        out << ",\n     \"y\": ";
+        list("     ", m, [](Point q, int) { return q.y; });
+        out << "\n    }";
     }
-    out << (scenes.empty() ? "]" : "\n ]") << "\n}\n";
+    out << (p.modes ? "\n   ]" : "]") << "\n  }";
+}
+
+// The identity of an existing file (device, inode), for hard links and symlinks alike.
+std::optional<std::pair<dev_t, ino_t>> file_id(const std::string& path) {
+    struct stat st {};
+    if (::stat(path.c_str(), &st) != 0) return std::nullopt;
+    return std::pair{st.st_dev, st.st_ino};
+}
+
+std::string write_error(int err) {
+    return "cannot write: " + std::string(std::strerror(err ? err : EIO));
 }
 
 }  // namespace
 
-void check_output_path(const std::string& path) {
+void check_output_path(const std::string& path, const std::vector<std::string>& inputs) {
     const std::string ext = lower_extension(path);
     if (ext != ".csv" && ext != ".json") {
         throw Error("unknown output format; use one of .csv, .json", path);
     }
+    refuse_overwrite(path, inputs);
 }
 
-void write_prediction(const std::vector<SceneOutput>& scenes, double dt, double time_unit,
-                      const std::optional<std::string>& path) {
-    if (!path) {
-        write_csv(scenes, dt, time_unit, std::cout);
-        std::cout.flush();
-        return;
+void refuse_overwrite(const std::string& path, const std::vector<std::string>& inputs) {
+    const auto out = file_id(path);
+    for (const std::string& input : inputs) {
+        std::error_code ec;
+        const bool same_name = std::filesystem::weakly_canonical(path, ec) ==
+                                   std::filesystem::weakly_canonical(input, ec) && !ec;
+        if (same_name || (out && out == file_id(input))) {
+            throw Error("is also the input " + detail::py_repr(input) +
+                            "; writing it would destroy it",
+                        path);
+        }
     }
-    check_output_path(*path);
-    std::ofstream file(*path, std::ios::binary | std::ios::trunc);
-    if (!file) throw Error("cannot write: " + std::string(std::strerror(errno)), *path);
-    (lower_extension(*path) == ".json" ? write_json : write_csv)(scenes, dt, time_unit, file);
-    file.close();
-    if (!file) throw Error("cannot write: " + std::string(std::strerror(errno)), *path);
+}
+
+PredictionWriter::PredictionWriter(const std::optional<std::string>& path, double dt,
+                                   double time_unit)
+    : path_(path), out_(&std::cout), dt_(dt), time_unit_(time_unit) {
+    if (path_) {
+        check_output_path(*path_, {});
+        json_ = lower_extension(*path_) == ".json";
+        std::error_code ec;
+        const bool in_place = std::filesystem::exists(*path_, ec) &&
+                              !std::filesystem::is_regular_file(*path_, ec);
+        const std::filesystem::path target(*path_);
+        temp_ = in_place ? *path_
+                         : (target.parent_path() /
+                            ("." + target.filename().string() + "." + std::to_string(::getpid()) +
+                             ".tmp"))
+                               .string();
+        file_.open(temp_, std::ios::binary | std::ios::trunc);
+        if (!file_) throw Error(write_error(errno), *path_);
+        out_ = &file_;
+    }
+    if (json_) {
+        *out_ << "{\n \"time_unit\": " << detail::py_str(time_unit) << ",\n \"dt\": "
+              << detail::py_str(dt) << ",\n \"predictions\": [";
+    } else {
+        *out_ << "agent_id,t0,mode,probability,step,t,x,y\n";
+    }
+    check();
+}
+
+PredictionWriter::~PredictionWriter() {
+    if (path_ && !committed_ && temp_ != *path_) {
+        file_.close();
+        std::remove(temp_.c_str());
+    }
+}
+
+void PredictionWriter::write(const TrackBlock& block, const std::vector<std::string>& names) {
+    for (std::size_t i = 0; i < block.predictions.size(); ++i) {
+        const std::string& id = names[static_cast<std::size_t>(block.agent[i])];
+        if (json_) {
+            *out_ << (scenes_ ? ",\n" : "\n");
+            write_json_scene(id, block.step[i], block.predictions[i], dt_, time_unit_, *out_);
+        } else {
+            write_csv_scene(id, block.step[i], block.predictions[i], dt_, time_unit_, *out_);
+        }
+        ++scenes_;
+    }
+    check();
+}
+
+void PredictionWriter::commit() {
+    if (json_) *out_ << (scenes_ ? "\n ]" : "]") << "\n}\n";
+    check();
+    if (!path_) return;
+    file_.close();
+    if (!file_) throw Error(write_error(errno), *path_);
+    if (temp_ != *path_ && std::rename(temp_.c_str(), path_->c_str()) != 0) {
+        throw Error(write_error(errno), *path_);
+    }
+    committed_ = true;
+}
+
+// Flushes, and turns a failed write into its error (errno as the stream left it).
+void PredictionWriter::check() {
+    errno = 0;
+    out_->flush();
+    if (*out_) return;
+    const int err = errno;
+    if (!path_ && err == EPIPE) throw BrokenPipe();
+    throw Error(write_error(err), path_ ? *path_ : "<stdout>");
 }
 
 }  // namespace gcf::cli

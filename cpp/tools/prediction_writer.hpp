@@ -1,29 +1,57 @@
 // Prediction files as gcf_rt/output.py writes them: CSV (one row per predicted point) or JSON (one
 // object per scene), times in the input's own units: t0 = step * dt / time_unit and
-// t = t0 + s * dt / time_unit for predicted step s = 1..T_pred.
+// t = t0 + s * dt / time_unit for predicted step s = 1..T_pred. Written block by block as the
+// predictions come (output.PredictionWriter).
 #pragma once
 
-#include <cstdint>
+#include <fstream>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
-#include "gcf/predictor.hpp"
+#include "gcf/track_prediction.hpp"
 
 namespace gcf::cli {
 
-// One scene to write; the caller orders them by step, then agent code.
-struct SceneOutput {
-    const std::string* agent_id;
-    std::int64_t step;
-    const Prediction* prediction;
+// stdout is a pipe whose reader has gone (`| head`): the run ends quietly, as Unix tools do.
+struct BrokenPipe : std::runtime_error {
+    BrokenPipe() : std::runtime_error("broken pipe") {}
 };
 
-// Refuses an output name whose extension picks no format, before any work is done.
-void check_output_path(const std::string& path);
+// Refuses, before any work is done, an output name whose extension picks no format or that
+// names one of `inputs` (which writing would destroy).
+void check_output_path(const std::string& path, const std::vector<std::string>& inputs);
 
-// Writes CSV or JSON by the extension of `path`, or CSV to stdout when there is no path.
-void write_prediction(const std::vector<SceneOutput>& scenes, double dt, double time_unit,
-                      const std::optional<std::string>& path);
+// Refuses an output path that resolves to one of `inputs` (links and hard links too).
+void refuse_overwrite(const std::string& path, const std::vector<std::string>& inputs);
+
+// CSV or JSON by the extension of `path`, written to a temporary file beside it and renamed
+// into place by commit() (a failure leaves no half file; a path that exists and is not a regular
+// file is written in place), or CSV to stdout when there is no path. Throws gcf::Error for a
+// failed write, BrokenPipe for a closed stdout pipe.
+class PredictionWriter {
+public:
+    PredictionWriter(const std::optional<std::string>& path, double dt, double time_unit);
+    ~PredictionWriter();  // removes the temporary file unless committed
+    PredictionWriter(const PredictionWriter&) = delete;
+    PredictionWriter& operator=(const PredictionWriter&) = delete;
+
+    // One block, scenes in step then agent order; blocks in step order.
+    void write(const TrackBlock& block, const std::vector<std::string>& agent_names);
+    void commit();
+
+private:
+    void check();
+
+    std::optional<std::string> path_;
+    std::string temp_;
+    std::ofstream file_;
+    std::ostream* out_;
+    bool json_ = false;
+    bool committed_ = false;
+    std::size_t scenes_ = 0;
+    double dt_, time_unit_;
+};
 
 }  // namespace gcf::cli

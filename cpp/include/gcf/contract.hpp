@@ -44,6 +44,12 @@ inline constexpr double kGapTolerance = 0.01;
 // Grid snapping slack, in grid units, for times that are a rounding error off a grid point.
 inline constexpr double kGridEps = 1e-6;
 
+// Times (seconds) must lie within this of 0, so that grid steps stay exact for any model step
+// down to 1 ms (tracks.MAX_TIME_S).
+inline constexpr double kMaxTimeS = 1e12;
+// Why a time (seconds) is refused, or nullopt: not finite, or beyond kMaxTimeS.
+std::optional<std::string> time_problem(double seconds);
+
 // Grid steps n with t_first <= n * dt <= t_last (up to kGridEps), inclusive.
 struct StepRange {
     std::int64_t first = 0;
@@ -76,12 +82,17 @@ struct TrackTable {
     std::optional<double> median_interval() const;
 };
 
-// Validate raw rows (time in seconds) like table_from_arrays: rejects NaN/inf and duplicate
-// (time, agent) rows with different positions; drops exact duplicates and counts them. Error
-// fields are "time", "x", "y". lines defaults to 1..n.
+// Validate raw rows (time in seconds) like table_from_arrays: rejects NaN/inf, times beyond
+// kMaxTimeS (the first bad row; time, x, y within it) and duplicate (time, agent) rows with
+// different positions; drops exact duplicates and counts them. Error fields are "time", "x",
+// "y". lines defaults to 1..n.
 TrackTable table_from_rows(std::vector<double> time, const std::vector<std::string>& agent,
                            std::vector<Point> xy, std::string source = "<arrays>",
                            std::vector<std::int64_t> lines = {});
+
+// The end of table_from_rows for checked rows whose ids are already interned: rows.agent[i]
+// indexes `names` (any order); codes are renumbered in sorted-id order, then duplicates go.
+TrackTable table_from_codes(TrackTable rows, std::vector<std::string> names);
 
 // Tracks on the grid t = n * dt: contiguous segments, possibly several per agent, in segment
 // order (agent code, then start). Segment s covers steps start[s] .. start[s] + length[s] - 1;
@@ -103,8 +114,12 @@ struct GridTracks {
     }
 };
 
+// Refuses a dt_in (seconds) that is not a positive number, and input sampled more coarsely than
+// dt by dt_in or by the table's median interval (check_sampling).
+void check_sampling(const TrackTable& table, double dt, std::optional<double> dt_in);
+
 // Resample every agent onto n * dt by linear interpolation; gaps (is_gap) split segments.
-// dt_in (seconds), given or inferred, only refuses input sampled more coarsely than dt.
+// dt_in (seconds), if given, only serves check_sampling.
 GridTracks resample(const TrackTable& table, double dt, std::optional<double> dt_in = std::nullopt);
 
 // ---- scene.py ----------------------------------------------------------------------------------

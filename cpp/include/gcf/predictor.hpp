@@ -71,6 +71,7 @@ public:
     const ModelMetadata& metadata() const;
     const SceneSpec& spec() const;
     int modes() const;  // modes per Prediction by default: the model's top_k
+    const Options& options() const;
 
     // Thread-safe. top_k (1..modes(), 0 = modes()) keeps the most probable modes and
     // renormalises their probabilities. Throws gcf::Error for a bad top_k or bad scenes (NaN/inf,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -29,28 +30,142 @@ def format_number(value: float) -> str:
 
 def write_prediction(prediction: Prediction, path: str | Path | None, time_unit: float) -> None:
     """Write to ``path`` as CSV or JSON by its extension, or CSV to stdout when None."""
-    if path is None:
-        write_csv(prediction, sys.stdout, time_unit)
-        return
-    path = Path(path)
-    check_output_path(path)
-    try:
-        with path.open("w", newline="", encoding="utf-8") as stream:
-            (write_json if path.suffix.lower() == ".json" else write_csv)(
-                prediction, stream, time_unit)
-    except OSError as err:
-        raise GcfError(f"cannot write: {err.strerror}", path=str(path)) from None
+    with PredictionWriter(path, time_unit, prediction.dt) as writer:
+        writer.write(prediction)
 
 
-def check_output_path(path: str | Path) -> None:
-    """Refuse an output name whose extension picks no format (before any work is done)."""
+def check_output_path(path: str | Path, *inputs: str | Path) -> None:
+    """Refuse, before any work is done, an output name whose extension picks no format or that
+    names one of the ``inputs`` (which writing would destroy)."""
     if Path(path).suffix.lower() not in FORMATS:
         raise GcfError(f"unknown output format; use one of {', '.join(FORMATS)}", path=str(path))
+    refuse_overwrite(path, *inputs)
+
+
+def refuse_overwrite(path: str | Path, *inputs: str | Path) -> None:
+    """Refuse an output path that resolves to one of ``inputs`` (links and hard links too)."""
+    for source in inputs:
+        if _same_file(Path(path), Path(source)):
+            raise GcfError(f"is also the input {str(source)!r}; writing it would destroy it",
+                           path=str(path))
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
+    except OSError:
+        return False
+
+
+class PredictionWriter:
+    """Writes predictions block by block as they come (CSV or JSON), so that a run never holds
+    them all: to ``path`` through a temporary file renamed into place on success (a failure
+    leaves no half file), or as CSV to stdout when ``path`` is None.
+
+    Blocks must come in step order with disjoint steps; rows within a block are ordered here.
+    A failed write raises `GcfError`; a closed stdout pipe raises BrokenPipeError.
+    """
+
+    def __init__(self, path: str | Path | None, time_unit: float, dt: float) -> None:
+        self.time_unit, self.dt = time_unit, dt
+        self.path = None if path is None else Path(path)
+        self.json = self.path is not None and self.path.suffix.lower() == ".json"
+        self._scenes_written = 0
+        self._atomic: AtomicFile | None = None
+        self._stream: IO[str] = sys.stdout
+
+    def __enter__(self) -> PredictionWriter:
+        if self.path is not None:
+            check_output_path(self.path)
+            self._atomic = AtomicFile(self.path)
+            self._stream = self._atomic.open()
+        self._guarded(self._begin)
+        return self
+
+    def __exit__(self, kind, error, trace) -> None:
+        try:
+            if kind is None:
+                self._guarded(self._end)
+        except BaseException:
+            kind = type(self)  # the end failed: discard the file
+            raise
+        finally:
+            if self._atomic is not None:
+                self._atomic.close(commit=kind is None)
+
+    def write(self, prediction: Prediction) -> None:
+        self._guarded(lambda: self._rows(prediction))
+
+    def _guarded(self, action) -> None:
+        try:
+            action()
+        except BrokenPipeError:
+            raise
+        except OSError as err:
+            where = "<stdout>" if self.path is None else str(self.path)
+            raise GcfError(f"cannot write: {err.strerror or err}", path=where) from None
+
+    def _begin(self) -> None:
+        if self.json:
+            self._stream.write(f'{{\n "time_unit": {json.dumps(self.time_unit)},\n "dt": '
+                               f'{json.dumps(self.dt)},\n "predictions": [')
+        else:
+            csv.writer(self._stream, lineterminator="\n").writerow(CSV_HEADER)
+
+    def _rows(self, prediction: Prediction) -> None:
+        if not self.json:
+            write_csv_rows(prediction, self._stream, self.time_unit)
+            return
+        for scene in _scenes(prediction, self.time_unit):
+            # json.dump(document, indent=1) puts each scene two levels deep.
+            text = json.dumps(scene, indent=1, allow_nan=False).replace("\n", "\n  ")
+            self._stream.write(("," if self._scenes_written else "") + "\n  " + text)
+            self._scenes_written += 1
+
+    def _end(self) -> None:
+        if self.json:
+            self._stream.write("\n ]\n}\n" if self._scenes_written else "]\n}\n")
+        self._stream.flush()
+
+
+class AtomicFile:
+    """A text file written beside its final path and renamed over it only on success. A path
+    that exists and is not a regular file (a FIFO, a device) is written in place."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        in_place = path.exists() and not path.is_file()
+        self.temp = path if in_place else path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        self._stream: IO[str] | None = None
+
+    def open(self) -> IO[str]:
+        try:
+            self._stream = self.temp.open("w", newline="", encoding="utf-8")
+        except OSError as err:
+            raise GcfError(f"cannot write: {err.strerror}", path=str(self.path)) from None
+        return self._stream
+
+    def close(self, commit: bool) -> None:
+        try:
+            if self._stream is not None:
+                self._stream.close()
+            if commit and self.temp != self.path:
+                os.replace(self.temp, self.path)
+        except OSError as err:
+            commit = False
+            raise GcfError(f"cannot write: {err.strerror}", path=str(self.path)) from None
+        finally:
+            if not commit and self.temp != self.path:
+                self.temp.unlink(missing_ok=True)
 
 
 def write_csv(prediction: Prediction, stream: IO[str], time_unit: float) -> None:
+    csv.writer(stream, lineterminator="\n").writerow(CSV_HEADER)
+    write_csv_rows(prediction, stream, time_unit)
+
+
+def write_csv_rows(prediction: Prediction, stream: IO[str], time_unit: float) -> None:
     writer = csv.writer(stream, lineterminator="\n")
-    writer.writerow(CSV_HEADER)
     for scene in _scenes(prediction, time_unit):
         agent_id, t0 = scene["agent_id"], format_number(scene["t0"])
         for mode in scene["modes"]:
@@ -58,13 +173,6 @@ def write_csv(prediction: Prediction, stream: IO[str], time_unit: float) -> None
             for step, (t, x, y) in enumerate(zip(mode["t"], mode["x"], mode["y"]), start=1):
                 writer.writerow((agent_id, t0, rank, probability, step, format_number(t),
                                  format_number(x), format_number(y)))
-
-
-def write_json(prediction: Prediction, stream: IO[str], time_unit: float) -> None:
-    document = {"time_unit": time_unit, "dt": prediction.dt,
-                "predictions": list(_scenes(prediction, time_unit))}
-    json.dump(document, stream, indent=1)
-    stream.write("\n")
 
 
 def _scenes(prediction: Prediction, time_unit: float) -> Iterator[dict[str, Any]]:

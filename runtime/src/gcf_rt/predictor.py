@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -14,7 +14,7 @@ import onnxruntime as ort
 from gcf_rt.errors import GcfError
 from gcf_rt.metadata import ModelMetadata, read_metadata
 from gcf_rt.scene import Scenes, assemble, build_scenes, empty_scenes, normalize, select_neighbors
-from gcf_rt.tracks import GridTracks, TrackTable, grid_steps, resample
+from gcf_rt.tracks import MAX_TIME_S, GridTracks, TrackTable, grid_steps, resample
 
 if TYPE_CHECKING:  # gcf_rt.explain builds on this module
     from gcf_rt.explain import Explanation
@@ -99,6 +99,15 @@ class Prediction:
                              else np.concatenate([getattr(p, name) for p in parts]))
         return Prediction(join("trajectories"), join("probabilities"), join("mode_indices"),
                           first.dt, join("agent"), join("step"), first.agent_names)
+
+
+@dataclass(frozen=True)
+class TrackStream:
+    """`Predictor.stream_tracks` result: predictions block by block (each in step, then agent
+    order; blocks in step order), and the agents left out for too little history."""
+
+    blocks: Iterator[Prediction]
+    skipped_agents: tuple[str, ...]
 
 
 @dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly
@@ -255,19 +264,33 @@ class Predictor:
         ``at`` (seconds, on the model grid) predicts only from that time; by default every grid
         step is used. ``dt_in`` is the input sampling interval, inferred when None. Agents that
         never have T_obs consecutive grid steps (or, with ``at``, are present then without enough
-        history) are skipped and returned by id.
+        history) are skipped and returned by id. `stream_tracks` gives the same block by block.
         """
+        stream = self.stream_tracks(tracks, at, top_k, dt_in=dt_in)
+        parts = list(stream.blocks) or [self.predict(empty_scenes(self.metadata.spec,
+                                                                  tracks.agent_names), top_k=top_k)]
+        return TrackPrediction(Prediction.concat(parts), stream.skipped_agents)
+
+    def stream_tracks(self, tracks: TrackTable, at: float | None = None,
+                      top_k: int | None = None, *, dt_in: float | None = None) -> TrackStream:
+        """`predict_tracks` one block of about ``max_batch`` scenes at a time, in step order: the
+        input is checked now, each block is built and predicted only when the iteration asks."""
         spec = self.metadata.spec
         grid = resample(tracks, spec.dt, dt_in=dt_in)
         steps = None if at is None else np.array([grid_step(at, spec.dt)])
-        with quiet_overflow():
-            parts = [self.predict(build_scenes(grid, spec, steps=block), top_k=top_k)
-                     for block in _step_blocks(grid, spec.t_obs, steps, self.max_batch)]
-        if not parts:
-            parts = [self.predict(empty_scenes(spec, grid.agent_names), top_k=top_k)]
+        self._top_k(top_k)
         skipped = _short_history_agents(grid, spec.t_obs, None if steps is None else steps[0])
-        return TrackPrediction(Prediction.concat(parts),
-                               tuple(str(name) for name in grid.agent_names[skipped]))
+        blocks = _step_blocks(grid, spec.t_obs, steps, self.max_batch)
+        return TrackStream(self._predict_blocks(grid, blocks, top_k),
+                           tuple(str(name) for name in grid.agent_names[skipped]))
+
+    def _predict_blocks(self, grid: GridTracks, blocks: list[np.ndarray],
+                        top_k: int | None) -> Iterator[Prediction]:
+        for block in blocks:
+            with quiet_overflow():
+                prediction = self.predict(build_scenes(grid, self.metadata.spec, steps=block),
+                                          top_k=top_k)
+            yield prediction
 
     def _top_k(self, top_k: int | None) -> int:
         if top_k is None:
@@ -380,7 +403,7 @@ def _require_finite(values: np.ndarray, what: str, scenes: Scenes | None = None,
 
 def grid_step(at: float, dt: float) -> int:
     """The grid step of time ``at`` (seconds); refuse a time between grid points."""
-    steps = grid_steps(at, at, dt) if np.isfinite(at) else range(0)
+    steps = grid_steps(at, at, dt) if abs(at) <= MAX_TIME_S else range(0)  # NaN too
     if len(steps) != 1:
         raise GcfError(f"prediction time {at:g} s is not on the model grid (multiples of {dt:g} s)",
                        field="at")

@@ -12,6 +12,10 @@ from gcf_rt.normalize import TargetFrame
 from gcf_rt.spec import SceneSpec
 from gcf_rt.tracks import GridTracks
 
+# Target-candidate pairs per block of neighbour selection (about 25 MB of float64 temporaries
+# at T_obs 8): memory is bounded by this and N_max, not by the square of the crowd.
+SELECTION_PAIRS = 1 << 16
+
 
 @dataclass(frozen=True)
 class Scenes:
@@ -92,14 +96,30 @@ def select_neighbors(target_obs: np.ndarray, candidates: np.ndarray, self_index:
     """
     n_targets, slots = target_obs.shape[0], spec.neighbor_slots
     chosen = np.full((n_targets, slots), -1, dtype=np.int64)
+    dropped = np.zeros(n_targets, dtype=np.int64)
     if candidates.shape[0] == 0 or n_targets == 0:
-        return chosen, np.zeros(n_targets, dtype=np.int64)
+        return chosen, dropped
+    # Targets in blocks, so that the distance temporaries stay near SELECTION_PAIRS pairs however
+    # big the crowd; each target's row is computed exactly as in one piece.
+    block = max(1, SELECTION_PAIRS // candidates.shape[0])
+    for lo in range(0, n_targets, block):
+        rows = slice(lo, lo + block)
+        chosen[rows], dropped[rows] = _select_block(target_obs[rows], candidates,
+                                                    self_index[rows], spec)
+    return chosen, dropped
+
+
+def _select_block(target_obs: np.ndarray, candidates: np.ndarray, self_index: np.ndarray,
+                  spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
+    n_targets, slots = target_obs.shape[0], spec.neighbor_slots
+    chosen = np.full((n_targets, slots), -1, dtype=np.int64)
     dist = mean_distance(target_obs, candidates)
     rows = np.arange(n_targets)
     own = self_index >= 0
     dist[rows[own], self_index[own]] = np.inf
     inside = dist < spec.radius
-    order = np.argsort(np.where(inside, dist, np.inf), axis=1, kind="stable")[:, :slots]
+    dist[~inside] = np.inf
+    order = np.argsort(dist, axis=1, kind="stable")[:, :slots]
     n_inside = inside.sum(1)
     take = np.arange(order.shape[1])[None, :] < np.minimum(n_inside, slots)[:, None]
     chosen[:, :order.shape[1]] = np.where(take, order, -1)

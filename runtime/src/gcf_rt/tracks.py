@@ -7,21 +7,29 @@ lands on the same grid.
 """
 from __future__ import annotations
 
-import csv
-import io
+import itertools
 import math
+import re
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from gcf_rt.errors import GcfError
+from gcf_rt.text_rows import SPACE, row_chunks
 
 # A sample interval may exceed the model step by this fraction (timestamp jitter) and still be
 # interpolated; anything longer is a gap that splits the track.
 GAP_TOLERANCE = 0.01
 # Grid snapping slack, in grid units, for times that are a rounding error off a grid point.
 _GRID_EPS = 1e-6
+# Times (seconds) must lie within this of 0: grid steps stay exact integers in float64 for any
+# model step down to 1 ms (2**52 ms is 4.5e12 s), in both runtimes.
+MAX_TIME_S = 1e12
+_MAX_GRID_STEP = 2.0 ** 52
+# What no number cell holds: anything but printable ASCII (its whitespace is stripped first).
+_NOT_NUMERIC = re.compile("[^\x20-\x7e]")
 
 
 @dataclass(frozen=True)
@@ -96,8 +104,8 @@ def table_from_arrays(time: np.ndarray, agent: np.ndarray, xy: np.ndarray, *,
                       source: str = "<arrays>", lines: np.ndarray | None = None) -> TrackTable:
     """Validate raw rows given as arrays (time in seconds) and build a `TrackTable`.
 
-    Rejects NaN/inf and duplicate (time, agent) rows with different positions; drops exact
-    duplicates and counts them.
+    Rejects NaN/inf, times beyond `MAX_TIME_S` and duplicate (time, agent) rows with different
+    positions; drops exact duplicates and counts them.
     """
     time = np.asarray(time, dtype=np.float64).reshape(-1)
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -106,29 +114,79 @@ def table_from_arrays(time: np.ndarray, agent: np.ndarray, xy: np.ndarray, *,
         raise GcfError(f"time, agent and xy have different lengths "
                        f"({time.shape[0]}, {agent_raw.shape[0]}, {xy.shape[0]})", path=source)
     line = np.arange(1, time.shape[0] + 1) if lines is None else np.asarray(lines)
-    for name, values in (("time", time), ("x", xy[:, 0]), ("y", xy[:, 1])):
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            raise GcfError(f"not a finite number ({values[bad[0]]})", path=source,
-                           line=int(line[bad[0]]), field=name)
-    names, codes = np.unique(agent_raw.astype(str), return_inverse=True)
-    return _drop_duplicates(TrackTable(time, codes.astype(np.int64), xy, names, line, source))
+    bad = _first_bad_value(time, xy[:, 0], xy[:, 1])
+    if bad is not None:
+        row, name, reason = bad
+        raise GcfError(reason, path=source, line=int(line[row]), field=name)
+    codes, names = _intern(str(a) for a in agent_raw.tolist())
+    return _table(time, codes, xy, names, line, source)
+
+
+def _first_bad_value(time: np.ndarray, x: np.ndarray, y: np.ndarray
+                     ) -> tuple[int, str, str] | None:
+    """(row, field, reason) of the first bad row; fields in the order time, x, y within a row."""
+    found = [(bad[0], order, name, bad[1]) for order, (name, bad) in enumerate(
+        (("time", _bad_time(time)), ("x", _bad_number(x)), ("y", _bad_number(y)))) if bad]
+    if not found:
+        return None
+    row, _, name, reason = min(found)
+    return row, name, reason
+
+
+def _bad_number(values: np.ndarray) -> tuple[int, str] | None:
+    rows = np.flatnonzero(~np.isfinite(values))
+    return (int(rows[0]), f"not a finite number ({float(values[rows[0]])!r})") if rows.size else None
+
+
+def _bad_time(seconds: np.ndarray) -> tuple[int, str] | None:
+    """The first time that is not finite or beyond `MAX_TIME_S` (a grid step would overflow)."""
+    with np.errstate(invalid="ignore"):
+        rows = np.flatnonzero(~(np.abs(seconds) <= MAX_TIME_S))
+    if not rows.size:
+        return None
+    value = float(seconds[rows[0]])
+    if not math.isfinite(value):
+        return int(rows[0]), f"not a finite number ({value!r})"
+    return int(rows[0]), f"time {value:g} s is more than {MAX_TIME_S:g} s from 0"
+
+
+def _intern(ids: Iterable[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Integer codes for ids in sorted-id order, and the sorted ids: rows hold codes, never one
+    fixed-width string each (whose width the longest id would set)."""
+    table: dict[str, int] = {}
+    first_seen = np.fromiter((table.setdefault(i, len(table)) for i in ids), dtype=np.int64)
+    return _ranked(table, first_seen)
+
+
+def _ranked(table: dict[str, int], first_seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Codes numbered in first-seen order, renumbered in sorted-id order (np.unique's)."""
+    names = sorted(table)
+    rank = np.empty(len(names), dtype=np.int64)
+    rank[[table[n] for n in names]] = np.arange(len(names))
+    return rank[first_seen], np.array(names, dtype=str)
+
+
+def _table(time: np.ndarray, codes: np.ndarray, xy: np.ndarray, names: np.ndarray,
+           line: np.ndarray, source: str) -> TrackTable:
+    return _drop_duplicates(TrackTable(time, codes, xy, names, line, source))
 
 
 def _drop_duplicates(table: TrackTable) -> TrackTable:
     order = np.lexsort((table.time, table.agent))
-    t, a, p = table.time[order], table.agent[order], table.xy[order]
-    same_key = (np.diff(t) == 0) & (np.diff(a) == 0)
+    # Same (agent, time) as the row before in that order; positions compared only there.
+    same_key = np.diff(table.time[order]) == 0
+    same_key &= np.diff(table.agent[order]) == 0
     if not same_key.any():
         return table
-    clash = same_key & np.any(np.diff(p, axis=0) != 0, axis=1)
+    pairs = np.flatnonzero(same_key)
+    clash = np.any(table.xy[order[pairs]] != table.xy[order[pairs + 1]], axis=1)
     if clash.any():
-        i = int(np.flatnonzero(clash)[0])
+        i = int(pairs[np.flatnonzero(clash)[0]])
         first, second = table.line[order[i]], table.line[order[i + 1]]
-        name = str(table.agent_names[a[i]])  # not numpy's repr, np.str_('7')
+        name = str(table.agent_names[table.agent[order[i]]])  # not numpy's repr, np.str_('7')
         raise GcfError(f"agent {name!r} has two different positions at time "
-                       f"{t[i]:g} (also line {first})", path=table.source, line=int(second),
-                       field="time")
+                       f"{table.time[order[i]]:g} (also line {first})", path=table.source,
+                       line=int(second), field="time")
     keep = np.concatenate([[True], ~same_key])
     rows = order[keep]
     return TrackTable(table.time[rows], table.agent[rows], table.xy[rows], table.agent_names,
@@ -137,97 +195,136 @@ def _drop_duplicates(table: TrackTable) -> TrackTable:
 
 def read_tracks_csv(path: str | Path, columns: ColumnMap = ColumnMap(), *, time_unit: float = 1.0,
                     header: bool = True, delimiter: str | None = None) -> TrackTable:
-    """Read a track file: CSV, TSV or whitespace-separated, with or without a header row.
+    """Read a track file: CSV, TSV or whitespace-separated, with or without a header row
+    (`gcf_rt.text_rows` gives the rules).
 
     ``time_unit`` is seconds per unit of the time column (0.1 for 10 Hz frame numbers). Without a
-    header, ``columns`` name the fields by position ("0", "1", ...).
+    header, ``columns`` name the fields by position ("0", "1", ...). The file is read in chunks
+    into compact arrays (ids as integer codes); the first bad row in file order is refused.
     """
-    path = Path(path)
     source = str(path)
     if not (time_unit > 0 and math.isfinite(time_unit)):
         raise GcfError(f"time unit must be a positive number of seconds, got {time_unit}")
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise GcfError("no such file", path=source) from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise GcfError(f"cannot read: {err}", path=source) from None
-    rows = _split_rows(text, delimiter)
+    chunks = row_chunks(path, delimiter)
+    first = next(chunks, [])
     if header:
-        if not rows:
+        if not first:
             raise GcfError("empty file, expected a header row", path=source, line=1)
-        (_, names), rows = rows[0], rows[1:]
-        names = [n.strip() for n in names]
+        names = [n.strip(SPACE) for n in first[0][1]]
+        first = first[1:]
     else:
-        names = [str(i) for i in range(max((len(r) for _, r in rows), default=0))]
+        # Without a header the width is the widest row's, so every row is needed first.
+        first = [row for chunk in itertools.chain([first], chunks) for row in chunk]
+        names = [str(i) for i in range(max((len(r) for _, r in first), default=0))]
     index = {}
     for field in columns.as_tuple():
         if field not in names:
             raise GcfError(f"missing column (have {names})", path=source, line=1 if header else None,
                            field=field)
         index[field] = names.index(field)
-    width = len(names)
-    for line, cells in rows:
-        if len(cells) != width:
-            raise GcfError(f"expected {width} fields, found {len(cells)}", path=source, line=line)
-    lines = np.array([line for line, _ in rows], dtype=np.int64)
-    values = {}
-    for field in (columns.time, columns.x, columns.y):
-        values[field] = _parse_floats([cells[index[field]] for _, cells in rows], lines, source,
-                                      field)
-    agent = np.array([cells[index[columns.agent]].strip() for _, cells in rows], dtype=str)
-    empty = np.flatnonzero(agent == "")
-    if empty.size:
-        raise GcfError("empty agent id", path=source, line=int(lines[empty[0]]),
-                       field=columns.agent)
-    xy = np.stack([values[columns.x], values[columns.y]], axis=1)
-    try:
-        return table_from_arrays(values[columns.time] * time_unit, agent, xy, source=source,
-                                 lines=lines)
-    except GcfError as err:
-        # Re-label internal field names with the file's own column names.
-        field = {"time": columns.time, "x": columns.x, "y": columns.y}.get(err.field, err.field)
-        raise GcfError(err.reason, path=err.path, line=err.line, field=field) from None
+    parser = _ChunkParser(columns, index, len(names), time_unit, source)
+    for chunk in itertools.chain([first], chunks):
+        parser.add(chunk)
+    return parser.table()
 
 
-def _split_rows(text: str, delimiter: str | None) -> list[tuple[int, list[str]]]:
-    lines = text.splitlines()
-    first = next((ln for ln in lines if ln.strip()), "")
-    if delimiter is None:
-        delimiter = "," if "," in first else ("\t" if "\t" in first else " ")
-    out = []
-    if delimiter == " ":
-        for number, raw in enumerate(lines, start=1):
-            if raw.strip():
-                out.append((number, raw.split()))
-        return out
-    reader = csv.reader(io.StringIO("\n".join(lines)), delimiter=delimiter)
-    for number, cells in enumerate(reader, start=1):
-        if any(c.strip() for c in cells):
-            out.append((number, cells))
-    return out
+class _ChunkParser:
+    """Rows to compact columns, chunk by chunk, ids interned across chunks.
+
+    Refuses the first bad row in file order; within a row the checks run: field count, time
+    (number, finite, within `MAX_TIME_S` once in seconds), x, y, agent id (the C++ reader's order).
+    """
+
+    def __init__(self, columns: ColumnMap, index: dict[str, int], width: int, time_unit: float,
+                 source: str) -> None:
+        self.columns, self.index, self.width = columns, index, width
+        self.time_unit, self.source = time_unit, source
+        self.codes: dict[str, int] = {}
+        self.parts: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "x", "y", "a", "line")}
+
+    def add(self, rows: list[tuple[int, list[str]]]) -> None:
+        if not rows:
+            return
+        lines = np.fromiter((line for line, _ in rows), dtype=np.int64, count=len(rows))
+        short = next((i for i, (_, cells) in enumerate(rows) if len(cells) != self.width), None)
+        good = rows if short is None else rows[:short]
+        cols = self.columns
+        column = lambda name: [cells[self.index[name]] for _, cells in good]  # noqa: E731
+        time, bad_time = _parse_floats(column(cols.time))
+        checked = len(good) if bad_time is None else bad_time[0]
+        seconds = time * self.time_unit
+        bad_time = _bad_time(seconds[:checked]) or bad_time
+        x, bad_x = _parse_floats(column(cols.x))
+        y, bad_y = _parse_floats(column(cols.y))
+        ids = [name.strip(SPACE) for name in column(cols.agent)]
+        empty = next((i for i, name in enumerate(ids) if not name), None)
+        errors = [(bad[0], order, field, bad[1]) for order, (field, bad) in enumerate(
+            ((cols.time, bad_time), (cols.x, bad_x), (cols.y, bad_y),
+             (cols.agent, None if empty is None else (empty, "empty agent id")))) if bad]
+        if errors:
+            row, _, field, reason = min(errors)
+            raise GcfError(reason, path=self.source, line=int(lines[row]), field=field)
+        if short is not None:
+            raise GcfError(f"expected {self.width} fields, found {len(rows[short][1])}",
+                           path=self.source, line=int(lines[short]))
+        codes = self.codes
+        self.parts["a"].append(np.fromiter((codes.setdefault(i, len(codes)) for i in ids),
+                                           dtype=np.int64, count=len(ids)))
+        for key, values in (("t", seconds), ("x", x), ("y", y), ("line", lines)):
+            self.parts[key].append(values)
+
+    def table(self) -> TrackTable:
+        def join(key: str, dtype: type) -> np.ndarray:  # frees each column's chunks as it goes
+            return np.concatenate(self.parts.pop(key) or [np.zeros(0, dtype)])
+
+        time = join("t", np.float64)
+        xy = np.empty((time.shape[0], 2))
+        xy[:, 0] = join("x", np.float64)
+        xy[:, 1] = join("y", np.float64)
+        codes, names = _ranked(self.codes, join("a", np.int64))
+        try:
+            return _table(time, codes, xy, names, join("line", np.int64), self.source)
+        except GcfError as err:  # the internal field name, as the file names it
+            field = self.columns.time if err.field == "time" else err.field
+            raise GcfError(err.reason, path=err.path, line=err.line, field=field) from None
 
 
-def _parse_floats(cells: list[str], lines: np.ndarray, source: str, field: str) -> np.ndarray:
-    try:
-        values = np.array(cells, dtype=np.float64)
-    except ValueError:
-        for cell, line in zip(cells, lines):
-            try:
-                float(cell)
-            except ValueError:
-                raise GcfError(f"not a number ({cell.strip()!r})", path=source, line=int(line),
-                               field=field) from None
-        raise
-    bad = np.flatnonzero(~np.isfinite(values))
-    if bad.size:
-        raise GcfError(f"not a finite number ({cells[bad[0]].strip()})", path=source,
-                       line=int(lines[bad[0]]), field=field)
-    return values
+def _parse_floats(cells: list[str]) -> tuple[np.ndarray, tuple[int, str] | None]:
+    """Numbers of one column and its first bad row as (row, reason), or None.
+
+    A number is ASCII: Python's float() syntax (digits with single underscores between them,
+    inf/nan) inside ASCII whitespace; fullwidth digits and Unicode spaces are not numbers.
+    """
+    cells = [c.strip(SPACE) for c in cells]
+    if not _NOT_NUMERIC.search("".join(cells)):
+        try:
+            values = np.array(cells, dtype=np.float64)
+        except ValueError:
+            values = None
+        if values is not None:
+            finite = np.isfinite(values)
+            if finite.all():
+                return values, None
+            row = int(np.flatnonzero(~finite)[0])
+            return values, (row, f"not a finite number ({cells[row]})")
+    values = np.zeros(len(cells))
+    for row, cell in enumerate(cells):
+        try:
+            if _NOT_NUMERIC.search(cell):
+                raise ValueError(cell)
+            values[row] = float(cell)
+        except ValueError:
+            return values, (row, f"not a number ({cell!r})")
+        if not math.isfinite(values[row]):
+            return values, (row, f"not a finite number ({cell})")
+    return values, None
 
 
 def grid_steps(t_first: float, t_last: float, dt: float) -> range:
     """Grid steps ``n`` with ``t_first <= n * dt <= t_last`` (up to rounding slack)."""
+    for t in (t_first, t_last):
+        if not abs(t / dt) < _MAX_GRID_STEP:  # NaN too
+            raise GcfError(f"time {t:g} s is too far from 0 for a grid of step {dt:g} s")
     return range(math.ceil(t_first / dt - _GRID_EPS), math.floor(t_last / dt + _GRID_EPS) + 1)
 
 
@@ -236,25 +333,35 @@ def is_gap(interval, dt: float):
     return interval > dt * (1.0 + GAP_TOLERANCE)
 
 
+def check_sampling(table: TrackTable, dt: float, dt_in: float | None) -> None:
+    """Refuse a meaningless ``dt_in`` (seconds), and input sampled more coarsely than the model
+    step by ``dt_in`` or by the table's own median interval: either way no track could form."""
+    if dt_in is not None and not (dt_in > 0 and math.isfinite(dt_in)):
+        raise GcfError(f"input sampling interval must be a positive number of seconds, got "
+                       f"{dt_in!r}", field="dt_in")
+    for interval in (dt_in, table.median_interval()):
+        if interval is not None and is_gap(interval, dt):
+            raise GcfError(f"input is sampled every {interval:g} s, coarser than the model step "
+                           f"{dt:g} s; check --time-unit (seconds per time unit) and --dt-in",
+                           path=table.source)
+
+
 def resample(table: TrackTable, dt: float, *, dt_in: float | None = None) -> GridTracks:
     """Resample every agent onto the grid ``n * dt`` by linear interpolation.
 
     Gaps longer than one model step (`is_gap`) are never bridged: they split the agent into
-    segments. ``dt_in`` (seconds), given or inferred, only serves to refuse input that is sampled
-    more coarsely than the model step, which could never form a track.
+    segments. ``dt_in`` (seconds), if given, only serves `check_sampling`.
     """
-    dt_in = table.median_interval() if dt_in is None else dt_in
-    if dt_in is not None and is_gap(dt_in, dt):
-        raise GcfError(f"input is sampled every {dt_in:g} s, coarser than the model step {dt:g} s;"
-                       " check --time-unit (seconds per time unit) and --dt-in", path=table.source)
+    check_sampling(table, dt, dt_in)
     order = np.lexsort((table.time, table.agent))
-    t_all, a_all, p_all = table.time[order], table.agent[order], table.xy[order]
+    a_all = table.agent[order]
     bounds = np.flatnonzero(np.diff(a_all)) + 1
     seg_agent, seg_start, seg_len, points = [], [], [], []
-    for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(t_all)]])):
+    for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(order)]])):
         if lo == hi:  # an empty table
             continue
-        t, p = t_all[lo:hi], p_all[lo:hi]
+        rows = order[lo:hi]  # one agent's rows at a time: no sorted copy of the whole table
+        t, p = table.time[rows], table.xy[rows]
         breaks = np.flatnonzero(is_gap(np.diff(t), dt)) + 1
         for s_lo, s_hi in zip(np.concatenate([[0], breaks]), np.concatenate([breaks, [len(t)]])):
             steps = grid_steps(t[s_lo], t[s_hi - 1], dt)

@@ -1,0 +1,128 @@
+#include "gcf/track_prediction.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <set>
+#include <string>
+
+#include "gcf/error.hpp"
+#include "python_format.hpp"
+
+namespace gcf {
+namespace {
+
+using detail::py_g;
+using detail::py_repr;
+
+// _short_history_agents: never T_obs consecutive grid steps, or (at `step`) present then with
+// fewer than T_obs steps behind them. Sorted agent codes.
+std::vector<std::int64_t> short_history_agents(const GridTracks& grid, int t_obs,
+                                               std::optional<std::int64_t> step) {
+    std::set<std::int64_t> codes;
+    if (!step) {
+        std::set<std::int64_t> long_enough;
+        for (std::size_t s = 0; s < grid.segments(); ++s) {
+            if (grid.length[s] >= t_obs) long_enough.insert(grid.agent[s]);
+        }
+        for (std::int64_t a = 0; a < static_cast<std::int64_t>(grid.agent_names.size()); ++a) {
+            if (!long_enough.count(a)) codes.insert(a);
+        }
+    } else {
+        for (std::size_t s = 0; s < grid.segments(); ++s) {
+            const bool present = grid.start[s] <= *step && grid.end(s) >= *step;
+            if (present && grid.start[s] > *step - t_obs + 1) codes.insert(grid.agent[s]);
+        }
+    }
+    return {codes.begin(), codes.end()};
+}
+
+// Scenes of consecutive steps, predicted in one call.
+class Block {
+public:
+    bool empty() const { return steps_.empty(); }
+    void add(StepScenes at) { steps_.push_back(std::move(at)); }
+
+    // Predicts every scene of the block into `out` (step, then agent code), then empties the
+    // block.
+    void predict(const Predictor& predictor, const GridTracks& grid, int top_k, TrackBlock& out) {
+        const SceneSpec& spec = predictor.spec();
+        const std::size_t t_obs = static_cast<std::size_t>(spec.t_obs);
+        std::vector<Scene> scenes;
+        out.agent.clear();
+        out.step.clear();
+        for (const StepScenes& at : steps_) {
+            const std::size_t n = at.segments.size();
+            for (std::size_t i = 0; i < n; ++i) {
+                scenes.push_back({at.windows.data() + i * t_obs, t_obs, at.windows.data(), n,
+                                  static_cast<std::ptrdiff_t>(i)});
+                out.agent.push_back(grid.agent[at.segments[i]]);
+                out.step.push_back(at.step);
+            }
+        }
+        out.predictions.resize(scenes.size());
+        try {
+            predictor.predict(scenes.data(), scenes.size(), out.predictions.data(), top_k);
+        } catch (const SceneError& err) {  // name the agent, as _require_finite does
+            const std::size_t row = err.scene();
+            throw Error(err.problem() + " for agent " +
+                        py_repr(grid.agent_names[out.agent[row]]) + " at t0 " +
+                        py_g(static_cast<double>(out.step[row]) * spec.dt) +
+                        " s; its track is probably corrupt");
+        }
+        steps_.clear();
+    }
+
+private:
+    std::vector<StepScenes> steps_;
+};
+
+}  // namespace
+
+std::int64_t grid_step(double at_s, double dt) {
+    const StepRange steps = std::fabs(at_s) <= kMaxTimeS ? grid_steps(at_s, at_s, dt) : StepRange{};
+    if (steps.size() != 1) {
+        throw Error("prediction time " + py_g(at_s) + " s is not on the model grid (multiples of " +
+                        py_g(dt) + " s)",
+                    std::nullopt, std::nullopt, "at");
+    }
+    return steps.first;
+}
+
+std::vector<std::int64_t> predict_tracks(const Predictor& predictor, const TrackTable& table,
+                                         std::optional<double> at_s, std::optional<int> top_k,
+                                         std::optional<double> dt_in,
+                                         const std::function<void(const TrackBlock&)>& on_block) {
+    const SceneSpec& spec = predictor.spec();
+    const GridTracks grid = resample(table, spec.dt, dt_in);
+    std::optional<std::int64_t> only;
+    if (at_s) only = grid_step(*at_s, spec.dt);
+    if (top_k && *top_k < 1) {  // Predictor takes 0 for "the model's"; here that is nullopt
+        throw Error("top_k must be between 1 and the model's " + std::to_string(predictor.modes()) +
+                    ", got " + std::to_string(*top_k));
+    }
+    const int k = top_k.value_or(0);
+    predictor.predict(nullptr, 0, nullptr, k);  // checks top_k even when nothing is predicted
+    const std::vector<std::int64_t> steps =
+        only ? std::vector<std::int64_t>{*only} : scene_steps(grid, spec);
+    const std::size_t limit = static_cast<std::size_t>(predictor.options().max_batch);
+    Block block;
+    TrackBlock out;
+    const auto flush = [&] {
+        block.predict(predictor, grid, k, out);
+        on_block(out);
+    };
+    std::size_t scenes_before = 0, block_id = 0;
+    for (const std::int64_t step : steps) {
+        StepScenes at = scenes_at(grid, spec, step);
+        if (at.segments.empty()) continue;
+        if (!block.empty() && scenes_before / limit != block_id) flush();
+        block_id = scenes_before / limit;
+        scenes_before += at.segments.size();
+        block.add(std::move(at));
+    }
+    if (!block.empty()) flush();
+    return short_history_agents(grid, spec.t_obs, only);
+}
+
+}  // namespace gcf
