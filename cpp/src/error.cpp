@@ -1,5 +1,7 @@
 #include "gcf/error.hpp"
 
+#include "python_format.hpp"
+
 namespace gcf {
 namespace {
 
@@ -11,7 +13,7 @@ std::string format_message(const std::string& reason, const std::optional<std::s
         where = *path + (line ? ":" + std::to_string(*line) : std::string()) + ": ";
     }
     const std::string what = field ? "field '" + *field + "': " : std::string();
-    return where + what + reason;
+    return detail::one_line(where + what + reason);
 }
 
 }  // namespace

@@ -1,7 +1,9 @@
 #include "model_session.hpp"
 
 #include <algorithm>
+#include <cstdlib>
 #include <filesystem>
+#include <thread>
 #include <map>
 #include <vector>
 
@@ -19,13 +21,37 @@ struct TensorInfo {
 
 using IoMap = std::map<std::string, TensorInfo>;
 
-Ort::SessionOptions session_options(const Options& options) {
-    if (options.intra_threads < 0 || options.inter_threads < 0 || options.max_batch < 1) {
+std::string trim_ascii(std::string text) {
+    const char* space = " \t\n\r\v\f";
+    text.erase(0, text.find_first_not_of(space));
+    text.erase(text.find_last_not_of(space) + 1);
+    return text;
+}
+
+// onnxruntime's own log (severity 0 verbose .. 4 fatal) stays off stderr unless
+// GCF_ORT_LOG_LEVEL asks for it (session.ORT_LOG_ENV).
+OrtLoggingLevel ort_log_level() {
+    const char* text = std::getenv("GCF_ORT_LOG_LEVEL");
+    if (text == nullptr) return ORT_LOGGING_LEVEL_FATAL;
+    const std::string value = trim_ascii(text);
+    if (value.size() != 1 || value[0] < '0' || value[0] > '4') {
+        throw Error("GCF_ORT_LOG_LEVEL must be one of 0..4 (onnxruntime log severity), got " +
+                    py_repr(value));
+    }
+    return static_cast<OrtLoggingLevel>(value[0] - '0');
+}
+
+Ort::SessionOptions session_options(const Options& options, OrtLoggingLevel log_level) {
+    // More threads than cores only contend (thousands can stall the machine).
+    const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    if (options.intra_threads < 0 || options.inter_threads < 0 || options.max_batch < 1 ||
+        options.intra_threads > cores || options.inter_threads > cores) {
         throw Error(
-            "invalid options: thread counts must be >= 0 (0 = ONNX Runtime's default) "
-            "and max_batch >= 1");
+            "invalid options: thread counts must be 0 (ONNX Runtime's default) to the " +
+            std::to_string(cores) + " cores here, and max_batch >= 1");
     }
     Ort::SessionOptions opts;
+    opts.SetLogSeverityLevel(static_cast<int>(log_level));
     opts.SetIntraOpNumThreads(options.intra_threads);
     opts.SetInterOpNumThreads(options.inter_threads);
     opts.SetExecutionMode(options.inter_threads > 1 ? ORT_PARALLEL : ORT_SEQUENTIAL);
@@ -177,8 +203,9 @@ ModelSession::ModelSession(const std::string& model_path, const Options& options
     std::error_code ec;
     if (!std::filesystem::is_regular_file(path, ec)) throw Error("no such model file", path);
     require_ort_api();
-    const Ort::SessionOptions opts = session_options(options);
-    env = Ort::Env(ORT_LOGGING_LEVEL_ERROR, "gcf");
+    const OrtLoggingLevel log_level = ort_log_level();
+    const Ort::SessionOptions opts = session_options(options, log_level);
+    env = Ort::Env(log_level, "gcf");
     try {
         session = Ort::Session(env, path.c_str(), opts);
     } catch (const Ort::Exception& err) {

@@ -39,6 +39,7 @@ OnlinePredictor::OnlinePredictor(const Predictor& predictor, OnlineOptions optio
                     " must exceed the gap limit of the " + detail::py_g(spec_.dt) +
                     " s model step");
     }
+    predictor_.predict(nullptr, 0, nullptr, options_.top_k);  // a bad top_k: refused now
 }
 
 const StepPredictions& OnlinePredictor::update(double t, const std::vector<std::string>& ids,

@@ -55,6 +55,19 @@ bool all_finite(const float* values, std::size_t n) {
     return std::all_of(values, values + n, [](float v) { return std::isfinite(v); });
 }
 
+// A top-k of a softmax sums to at most 1; float32 rounding stays far below this slack
+// (finite.DISTRIBUTION_SLACK).
+constexpr double kDistributionSlack = 1e-3;
+
+// Each in [0, 1], summing to at most 1, the first above 0 (renormalising divides by the sum).
+bool is_distribution(const float* p, std::size_t n) {
+    std::vector<double> values(p, p + n);
+    for (const double v : values) {
+        if (v < 0 || v > 1) return false;
+    }
+    return numpy_sum(values.data(), n) <= 1 + kDistributionSlack && values[0] > 0;
+}
+
 }  // namespace
 
 struct Predictor::Impl {
@@ -110,6 +123,11 @@ void Predictor::Impl::run_chunk(const Scene* all_scenes, std::size_t first, std:
         }
         if (!all_finite(prob, std::size_t(all_k))) {
             throw SceneError(first + b, "model probabilities are not finite");
+        }
+        if (!is_distribution(prob, std::size_t(all_k))) {
+            throw SceneError(first + b,
+                             "model probabilities are not a distribution (each in [0, 1], "
+                             "summing to at most 1, the first above 0)");
         }
         Prediction& p = out[b];
         p.modes = k;

@@ -58,6 +58,39 @@ std::string py_str(double value) {
     return out + (exp < 0 ? "e-" : "e+") + (mag < 10 ? "0" : "") + std::to_string(mag);
 }
 
+std::string one_line(std::string_view text) {
+    std::string out;
+    char buf[16];
+    for (std::size_t i = 0; i < text.size();) {
+        const auto c = static_cast<unsigned char>(text[i]);
+        if (c >= 0x20 && c < 0x7f) {
+            out += static_cast<char>(c);
+            ++i;
+            continue;
+        }
+        if (c < 0x80) {
+            ++i;
+            if (c == '\t' || c == '\n' || c == '\r') {
+                out += c == '\t' ? "\\t" : c == '\n' ? "\\n" : "\\r";
+            } else {
+                std::snprintf(buf, sizeof buf, "\\x%02x", c);
+                out += buf;
+            }
+            continue;
+        }
+        // A UTF-8 sequence (the readers validated it); a stray byte is escaped alone.
+        const std::size_t len = c >= 0xF0 ? 4 : c >= 0xE0 ? 3 : c >= 0xC0 ? 2 : 1;
+        unsigned code = len == 1 ? c : c & (0x3F >> (len - 1));
+        for (std::size_t k = 1; k < len && i + k < text.size(); ++k)
+            code = (code << 6) | (static_cast<unsigned char>(text[i + k]) & 0x3F);
+        i += len;
+        std::snprintf(buf, sizeof buf,
+                      code <= 0xFF ? "\\x%02x" : code <= 0xFFFF ? "\\u%04x" : "\\U%08x", code);
+        out += buf;
+    }
+    return out;
+}
+
 std::string py_g(double value) {
     char buf[64];
     std::snprintf(buf, sizeof buf, "%g", value);

@@ -92,8 +92,8 @@ int run(const cli::CliOptions& opts) {
     }
     if (!writer) writer.emplace(opts.out, predictor.spec().dt, opts.time_unit);
     writer->commit();
-    std::cerr << summary(table, tally, predictor.spec(), opts.time_unit, opts.columns.time,
-                         opts.dt_in)
+    std::cerr << detail::one_line(summary(table, tally, predictor.spec(), opts.time_unit,
+                                          opts.columns.time, opts.dt_in))
               << "\n";
     return 0;
 }

@@ -5,6 +5,10 @@ Bad input ends with one line on stderr naming file, line and field, and exit cod
 from __future__ import annotations
 
 import json
+import os
+import signal
+import sys
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import asdict
@@ -12,13 +16,15 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Optional
 
+import numpy as np
 import typer
 
-from gcf_rt.errors import GcfError
+from gcf_rt.errors import GcfError, one_line
 from gcf_rt.explain import (EXPLANATION_JSON, SHIPPED_ATTENTION_MODEL, agent_scene,
                             require_attention, write_explanation_json)
-from gcf_rt.output import check_output_path, write_prediction
-from gcf_rt.predictor import Predictor, TrackPrediction
+from gcf_rt.output import PredictionWriter, check_output_path
+from gcf_rt.predictor import Predictor
+from gcf_rt.results import Prediction
 from gcf_rt.tracks import ColumnMap, TrackTable, read_tracks_csv
 
 EXIT_BAD_INPUT = 2
@@ -45,22 +51,25 @@ TopKOption = Annotated[Optional[int], typer.Option(
     help="Keep the k most probable modes (at most the model's).")]
 
 
-@app.callback()
-def _quiet_onnxruntime() -> None:
-    """Keep onnxruntime's own warnings off stderr, where each message is one line."""
-    import onnxruntime
-
-    onnxruntime.set_default_logger_severity(3)
+EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE  # what a shell reports for a tool killed by it
 
 
 @contextmanager
 def _bad_input_exits() -> Iterator[None]:
-    """Turn a GcfError into its one-line message and exit code 2, never a traceback."""
+    """Turn a GcfError into its one-line message and exit code 2, never a traceback; end
+    quietly when stdout's reader has gone (``| head``). numpy's warnings stay off stderr: every
+    value they concern is checked for finiteness and refused by name."""
     try:
-        yield
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            yield
     except GcfError as err:
         typer.echo(f"gcf-rt: error: {err}", err=True)
         raise typer.Exit(EXIT_BAD_INPUT) from None
+    except BrokenPipeError:
+        # Point stdout at /dev/null, or the interpreter's final flush would complain.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        raise typer.Exit(EXIT_BROKEN_PIPE) from None
 
 
 @contextmanager
@@ -98,21 +107,47 @@ def predict(
 ) -> None:
     """Predict every agent with enough history; write one CSV row per predicted point."""
     with _bad_input_exits():
+        inputs = [tracks] if model is None else [tracks, model]
         if out is not None:
-            check_output_path(out)
+            check_output_path(out, *inputs)
         if plot is not None:
-            from gcf_rt.plot import require_matplotlib
-            require_matplotlib()
+            from gcf_rt.plot import check_plot_path
+            check_plot_path(plot, *inputs, *([] if out is None else [out]))
         predictor = Predictor(model)
         table = read_tracks_csv(tracks, ColumnMap(time_col, id_col, x_col, y_col),
                                 time_unit=time_unit)
+        tally = _Tally()
         with _time_column_noted(table, time_col, time_unit):
-            result = predictor.predict_tracks(table, None if at is None else at * time_unit,
-                                              top_k, dt_in=dt_in)
-        write_prediction(result.prediction, out, time_unit)
+            stream = predictor.stream_tracks(table, None if at is None else at * time_unit,
+                                             top_k, dt_in=dt_in)
+            with PredictionWriter(out, time_unit, predictor.metadata.dt) as writer:
+                for block in stream.blocks:
+                    writer.write(block)
+                    tally.add(block)
         if plot is not None:
-            _plot(plot, table, result, predictor, at is not None, time_unit)
-        typer.echo(_summary(table, result, predictor, time_unit, time_col, dt_in), err=True)
+            _plot(plot, table, tally, predictor, at is not None, time_unit)
+        typer.echo(one_line(_summary(table, tally, stream.skipped_agents, predictor, time_unit,
+                                     time_col, dt_in)), err=True)
+
+
+class _Tally:
+    """What the summary and the plot need, gathered block by block (predictions are not kept):
+    counts, and the predictions at the busiest step so far (the latest of equals)."""
+
+    def __init__(self) -> None:
+        self.scenes = 0
+        self.agents: set[int] = set()
+        self.steps: set[int] = set()
+        self.busiest: Prediction | None = None
+
+    def add(self, block: Prediction) -> None:
+        self.scenes += len(block)
+        self.agents.update(block.agent.tolist())
+        self.steps.update(block.step.tolist())
+        steps, counts = np.unique(block.step, return_counts=True)
+        for step, count in zip(steps.tolist(), counts.tolist()):
+            if self.busiest is None or count >= len(self.busiest):
+                self.busiest = block.take(block.step == step)
 
 
 @app.command()
@@ -183,34 +218,34 @@ def _attention_predictor(model: Path | None) -> Predictor:
         return Predictor(path)
 
 
-def _plot(path: Path, table: TrackTable, result: TrackPrediction, predictor: Predictor,
-          at_given: bool, time_unit: float) -> None:
-    from gcf_rt.plot import busiest_step, plot_step
+def _plot(path: Path, table: TrackTable, tally: _Tally, predictor: Predictor, at_given: bool,
+          time_unit: float) -> None:
+    from gcf_rt.plot import plot_step
 
-    step = busiest_step(result.prediction)
-    if step is None:
+    if tally.busiest is None:
         raise GcfError("nothing was predicted, so there is nothing to plot", path=str(path))
+    step = int(tally.busiest.step[0])
     history_s = (predictor.metadata.t_obs - 1) * predictor.metadata.dt
-    plot_step(path, table, result.prediction, step, history_s, time_unit)
+    plot_step(path, table, tally.busiest, step, history_s, time_unit)
     if not at_given:
         typer.echo(f"gcf-rt: plotted t0 = {step * predictor.metadata.dt / time_unit:g}, the time "
                    "with the most predicted agents (choose another with --at)", err=True)
 
 
-def _summary(table: TrackTable, result: TrackPrediction, predictor: Predictor, time_unit: float,
-             time_col: str, dt_in: float | None) -> str:
+def _summary(table: TrackTable, tally: _Tally, skipped: tuple[str, ...], predictor: Predictor,
+             time_unit: float, time_col: str, dt_in: float | None) -> str:
     """One line for stderr: what was read, predicted, skipped and dropped."""
-    prediction, meta = result.prediction, predictor.metadata
+    meta = predictor.metadata
     interval = table.median_interval() if dt_in is None else dt_in
     sampled = "" if interval is None else f", sampled every {interval:g} s"
     line = (f"gcf-rt: read {len(table)} rows of {len(table.agent_names)} agents (time column "
             f"{time_col!r} in units of {time_unit:g} s{sampled}); predicted "
-            f"{len(prediction)} scenes of {len(set(prediction.agent.tolist()))} agents at "
-            f"{len(set(prediction.step.tolist()))} times; skipped {result.n_skipped} agents with "
-            f"under {meta.t_obs} steps of {meta.dt:g} s history")
-    if result.skipped_agents:
-        shown = ", ".join(result.skipped_agents[:_LISTED_SKIPS])
-        more = ", ..." if result.n_skipped > _LISTED_SKIPS else ""
+            f"{tally.scenes} scenes of {len(tally.agents)} agents at {len(tally.steps)} times; "
+            f"skipped {len(skipped)} agents with under {meta.t_obs} steps of {meta.dt:g} s "
+            "history")
+    if skipped:
+        shown = ", ".join(skipped[:_LISTED_SKIPS])
+        more = ", ..." if len(skipped) > _LISTED_SKIPS else ""
         line += f" ({shown}{more})"
     if table.dropped_duplicates:
         line += f"; dropped {table.dropped_duplicates} exact duplicate rows"

@@ -94,9 +94,12 @@ MAX_DIMENSION = 1 << 16
 
 
 def check_top_k(top_k: int, limit: int, message: str) -> None:
-    """Refuse a top-k outside 1..``limit``; ``message`` may use ``{top_k}`` and ``{limit}``."""
-    if not 1 <= top_k <= limit:
-        raise GcfError(message.format(top_k=top_k, limit=limit))
+    """Refuse a top-k that is not an integer in 1..``limit``; ``message`` may use ``{top_k}`` and
+    ``{limit}``."""
+    integer = isinstance(top_k, (int, np.integer)) and not isinstance(top_k, bool)
+    if not (integer and 1 <= top_k <= limit):
+        shown = top_k if integer else repr(top_k)
+        raise GcfError(message.format(top_k=shown, limit=limit))
 
 
 @dataclass(frozen=True)

@@ -66,6 +66,7 @@ class OnlinePredictor:
             raise GcfError(f"forget_after_s={forget_after_s:g} must exceed the gap limit of the "
                            f"{self.spec.dt:g} s model step")
         self.forget_after_s = forget_after_s
+        predictor.resolve_top_k(top_k)  # refused now, not at the first prediction
         self.top_k = top_k
         self._agents: dict[str, _AgentTrack] = {}
         self._t_now = -np.inf

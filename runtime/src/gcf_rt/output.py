@@ -17,7 +17,7 @@ from typing import IO, Any
 import numpy as np
 
 from gcf_rt.errors import GcfError
-from gcf_rt.predictor import Prediction
+from gcf_rt.results import Prediction
 
 CSV_HEADER = ("agent_id", "t0", "mode", "probability", "step", "t", "x", "y")
 FORMATS = (".csv", ".json")

@@ -4,11 +4,13 @@ matplotlib is optional (``pip install 'gcf-rt[plot]'``) and imported only here, 
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 
 from gcf_rt.errors import GcfError
+from gcf_rt.output import refuse_overwrite
 from gcf_rt.results import Prediction
 from gcf_rt.tracks import TrackTable
 
@@ -21,6 +23,22 @@ def require_matplotlib() -> None:
         import matplotlib  # noqa: F401
     except ImportError:
         raise GcfError(INSTALL_HINT) from None
+
+
+def check_plot_path(path: str | Path, *others: str | Path) -> None:
+    """Refuse, before any output is written, a plot path matplotlib cannot write (format, folder)
+    or that names one of ``others`` (the inputs, the prediction output)."""
+    require_matplotlib()
+    from matplotlib.figure import Figure
+
+    path = Path(path)
+    formats = Figure().canvas.get_supported_filetypes()
+    if path.suffix.lower().lstrip(".") not in formats:
+        raise GcfError(f"unknown image format; use one of {', '.join(sorted(formats))}",
+                       path=str(path))
+    if not path.parent.is_dir():
+        raise GcfError("cannot write plot: no such folder", path=str(path))
+    refuse_overwrite(path, *others)
 
 
 def busiest_step(prediction: Prediction) -> int | None:
@@ -72,9 +90,13 @@ def plot_step(path: str | Path, tracks: TrackTable, prediction: Prediction, step
     axes.set_ylabel("y [m]")
     axes.set_title(f"t0 = {t0 / time_unit:g} (input time units): {len(rows)} agents, "
                    f"{prediction.trajectories.shape[1]} modes each; width ~ probability")
-    try:
-        figure.savefig(path, bbox_inches="tight")
+    path = Path(path)
+    temp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:  # beside the target, then renamed: a failure leaves no half image
+        figure.savefig(temp, bbox_inches="tight", format=path.suffix.lower().lstrip("."))
+        os.replace(temp, path)
     except (OSError, ValueError) as err:  # ValueError: an extension matplotlib cannot write
+        temp.unlink(missing_ok=True)
         raise GcfError(f"cannot write plot: {err}", path=str(path)) from None
 
 

@@ -12,7 +12,7 @@ from gcf_rt.contract import (NEIGHBOR_MASK, NEIGHBOR_OBS, OUTPUT_NAMES, TARGET_O
                              model_feed)
 from gcf_rt.errors import GcfError
 from gcf_rt.explain import Explanation, explain
-from gcf_rt.finite import quiet_overflow, require_finite
+from gcf_rt.finite import quiet_overflow, require_distribution, require_finite
 from gcf_rt.results import Prediction, TensorInfo, TrackPrediction, TrackStream
 from gcf_rt.scene import Scenes, build_scenes, empty_scenes, normalize
 from gcf_rt.session import DEFAULT_PROVIDERS, open_model
@@ -39,10 +39,11 @@ class Predictor:
         if model is None:
             with resources.as_file(resources.files("gcf_rt") / "models" / SHIPPED_MODEL) as path:
                 self.model_path = str(path)
-                self.metadata, self._session = open_model(path, threads, providers)
+                self.metadata, self._session, run_limit = open_model(path, threads, providers)
         else:
             self.model_path = str(model)
-            self.metadata, self._session = open_model(Path(model), threads, providers)
+            self.metadata, self._session, run_limit = open_model(Path(model), threads, providers)
+        self._run_batch = run_limit or max_batch  # scenes per session run
 
     @property
     def inputs(self) -> tuple[TensorInfo, ...]:
@@ -146,8 +147,8 @@ class Predictor:
         modes = np.empty((n, k), dtype=np.int64)
         chunks = []
         with quiet_overflow():
-            for lo in range(0, n, self.max_batch):
-                rows = slice(lo, lo + self.max_batch)
+            for lo in range(0, n, self._run_batch):
+                rows = slice(lo, lo + self._run_batch)
                 trajectories[rows], probabilities[rows], modes[rows], maps = self._run(
                     scenes.take(rows), k, extra)
                 chunks.append(maps)
@@ -157,6 +158,28 @@ class Predictor:
             return Prediction(trajectories, probabilities, modes, self.metadata.dt), maps
         return Prediction(trajectories, probabilities, modes, self.metadata.dt, scenes.agent,
                           scenes.step, scenes.agent_names), maps
+
+    def _check_outputs(self, n: int, k: int, trajectories: np.ndarray, probabilities: np.ndarray,
+                       modes: np.ndarray) -> None:
+        """Refuse outputs of another shape than the inputs imply: one row per scene given (never
+        one scene's answer spread over the others), at least k modes of t_pred points."""
+        t_pred = self.metadata.t_pred
+        modes_out = trajectories.shape[1] if trajectories.ndim == 4 else 0
+        if trajectories.ndim == 4 and modes_out < k:
+            raise GcfError(f"model returned {modes_out} modes, metadata promises "
+                           f"{self.metadata.top_k}", path=self.model_path)
+        want = {"trajectories": (trajectories, (n, modes_out, t_pred, 2)),
+                "probabilities": (probabilities, (n, modes_out)),
+                "mode_indices": (modes, (n, modes_out))}
+        for name, (array, shape) in want.items():
+            if array.shape != shape:
+                raise GcfError(f"model output {name} is {list(array.shape)} for {n} scenes; the "
+                               f"contract needs {list(shape)}", path=self.model_path)
+
+    def resolve_top_k(self, top_k: int | None) -> int:
+        """The modes a prediction keeps: ``top_k`` if valid (1..the model's), else GcfError;
+        the model's own top-k for None."""
+        return self._top_k(top_k)
 
     def _top_k(self, top_k: int | None) -> int:
         if top_k is None:
@@ -194,11 +217,10 @@ class Predictor:
             require_finite(feed[name], f"{name} in the target frame (float32)", scenes, dt)
         trajectories, probabilities, modes, *maps = self._session.run(
             [*OUTPUT_NAMES, *extra], feed)
-        if trajectories.shape[1] < k:
-            raise GcfError(f"model returned {trajectories.shape[1]} modes, metadata promises "
-                           f"{self.metadata.top_k}", path=self.model_path)
+        self._check_outputs(len(scenes), k, trajectories, probabilities, modes)
         require_finite(trajectories, "model trajectories", scenes, dt)
         require_finite(probabilities, "model probabilities", scenes, dt)
+        require_distribution(probabilities, scenes, dt)
         probabilities = probabilities[:, :k].astype(np.float64)
         probabilities /= probabilities.sum(axis=1, keepdims=True)
         return inputs.frame.inverse(trajectories[:, :k]), probabilities, modes[:, :k], maps

@@ -56,6 +56,13 @@ class Prediction:
         """Each scene's target id as written in the source."""
         return None if self.agent is None else self.agent_names[self.agent]
 
+    def take(self, index: np.ndarray | slice) -> Prediction:
+        """The scenes at ``index``."""
+        pick = lambda a: None if a is None else a[index]  # noqa: E731
+        return Prediction(self.trajectories[index], self.probabilities[index],
+                          self.mode_indices[index], self.dt, pick(self.agent), pick(self.step),
+                          self.agent_names)
+
     @staticmethod
     def concat(parts: Sequence[Prediction]) -> Prediction:
         """Join predictions of the same model and agent names."""

@@ -83,7 +83,16 @@ def row_chunks(path: str | Path, delimiter: str | None = None) -> Iterator[list[
     """Non-blank rows of the file, in chunks of up to `CHUNK_LINES` lines. ``delimiter`` None
     sniffs ``,``, tab, or whitespace from the first non-blank line."""
     chunk: list[tuple[int, str]] = []
-    for line in _lines(Path(path)):
+    lines = _lines(Path(path))
+    while True:
+        try:
+            line = next(lines)
+        except StopIteration:
+            break
+        except GcfError:  # bad bytes: the rows before them are checked first, as C++ does
+            if chunk:
+                yield _split(chunk, delimiter or " ")
+            raise
         if delimiter is None:
             if not line[1].strip(SPACE):
                 continue

@@ -1,0 +1,89 @@
+"""Both CLIs on generated hostile tables: no traceback, no crash, no NaN, the same exit code,
+the same message and byte-identical output.
+
+Needs the C++ `gcf_predict` (``GCF_PREDICT``, default ``cpp/build/tools/gcf_predict``; skipped
+without it; ctest runs this file after the build). ``GCF_FUZZ_COUNT`` tables (default 30) from
+seed ``GCF_FUZZ_SEED`` (default 0); the issue-17 run is ``GCF_FUZZ_COUNT=10000``. The C++ CLI runs
+once per table; the Python CLI runs in this process through its typer app, the model loaded once.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import subprocess
+from functools import lru_cache
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+import gcf_rt.cli
+from gcf_rt.predictor import Predictor
+
+from hostile_tables import table
+
+REPO = Path(__file__).resolve().parents[2]
+GCF_PREDICT = Path(os.environ.get("GCF_PREDICT", REPO / "cpp" / "build" / "tools" / "gcf_predict"))
+COUNT = int(os.environ.get("GCF_FUZZ_COUNT", "30"))
+FIRST_SEED = int(os.environ.get("GCF_FUZZ_SEED", "0"))
+
+
+def _last_line(text: str, prog: str) -> str:
+    lines = text.strip().splitlines()
+    return lines[-1].removeprefix(prog + ": ") if lines else ""
+
+
+def _non_finite_rows(data: bytes) -> int:
+    rows = list(csv.reader(io.StringIO(data.decode("utf-8"))))[1:]
+    return sum(not all(math.isfinite(float(row[i])) for i in (1, 3, 5, 6, 7)) for row in rows)
+
+
+def _compare(case, work: Path, model: Path, runner: CliRunner) -> list[str]:
+    src = work / f"case{case.seed}.csv"
+    src.write_bytes(case.data)
+    outs = {side: work / f"case{case.seed}.{side}.csv" for side in ("py", "cpp")}
+    py = runner.invoke(gcf_rt.cli.app, ["predict", str(src), "--model", str(model), *case.args,
+                                        "--out", str(outs["py"])])
+    cpp = subprocess.run([str(GCF_PREDICT), str(src), "--model", str(model), *case.args,
+                          "--out", str(outs["cpp"])], capture_output=True, timeout=120)
+    problems = []
+    if py.exception is not None and not isinstance(py.exception, SystemExit):
+        problems.append(f"Python traceback: {py.exception!r}")
+    if cpp.returncode not in (0, 2):
+        problems.append(f"C++ exit {cpp.returncode} (crash)")
+    if py.exit_code != cpp.returncode:
+        problems.append(f"exit codes: Python {py.exit_code}, C++ {cpp.returncode}")
+    py_msg = _last_line(py.stderr, "gcf-rt")
+    cpp_msg = _last_line(cpp.stderr.decode("utf-8", "replace"), "gcf_predict")
+    if py_msg != cpp_msg:
+        problems.append(f"messages:\n  Python: {py_msg}\n  C++:    {cpp_msg}")
+    for stream in (py.stderr, cpp.stderr.decode("utf-8", "replace")):
+        if "Traceback" in stream or len(stream.strip().splitlines()) > 1:
+            problems.append(f"stderr is not one line: {stream!r}")
+    if not problems and py.exit_code == 0:
+        py_out, cpp_out = outs["py"].read_bytes(), outs["cpp"].read_bytes()
+        if py_out != cpp_out:
+            problems.append("outputs differ")
+        if _non_finite_rows(py_out):
+            problems.append("non-finite numbers in the output")
+    for path in [src, *outs.values()]:
+        path.unlink(missing_ok=True)
+    return problems
+
+
+@pytest.mark.skipif(not GCF_PREDICT.is_file(), reason=f"no C++ CLI at {GCF_PREDICT}")
+def test_both_clis_agree_on_hostile_tables(model_path, tmp_path, monkeypatch):
+    load = lru_cache(maxsize=None)(Predictor)  # the CLI logic under test, not the model load
+    monkeypatch.setattr(gcf_rt.cli, "Predictor", lambda model=None: load(str(model)))
+    runner = CliRunner()
+    failures = {}
+    for seed in range(FIRST_SEED, FIRST_SEED + COUNT):
+        case = table(seed)
+        problems = _compare(case, tmp_path, Path(model_path), runner)
+        if problems:
+            failures[seed] = (case.mutations, case.args, problems)
+    assert not failures, "\n".join(f"seed {s} {m} {a}: " + "; ".join(p)
+                                   for s, (m, a, p) in list(failures.items())[:20])
+    print(f"{COUNT} hostile tables from seed {FIRST_SEED}: both CLIs agree")
