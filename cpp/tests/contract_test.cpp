@@ -1,5 +1,6 @@
 // The scene contract (contract.hpp) and the track reader, against the rules of gcf_rt's
 // spec/tracks/scene/normalize. No model needed.
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
@@ -128,7 +129,8 @@ TEST(resampling_splits_at_gaps_and_interpolates) {
     CHECK(grid.start[1] == 5 && grid.length[1] == 3);  // 2.0, 2.4, 2.8
     CHECK_NEAR(grid.window(0, 1)->x, 4.0, 1e-12);
     CHECK_THROWS(resample(table, 0.1), "coarser than the model step 0.1 s");
-    CHECK(resample(table, 0.1, 0.1).segments() > 0);  // dt_in given: no refusal
+    // A dt_in that claims finer sampling no longer hides it (issue 17, class 11).
+    CHECK_THROWS(resample(table, 0.1, 0.1), "sampled every 0.2 s, coarser");
 }
 
 TEST(numpy_sum_is_pairwise) {
@@ -331,4 +333,73 @@ TEST(metadata_parsing_refuses_foreign_models) {
     CHECK_THROWS(ModelMetadata::from_props(with("gcf.t_obs", "1"), "m"), "invalid scene spec");
     CHECK_THROWS(ModelMetadata::from_props(with("gcf.n_max", "100000000"), "m"), "out of range");
     CHECK_THROWS(ModelMetadata::from_props(with("gcf.top_k", "21"), "m"), "top_k=21");
+}
+
+// Issue 17, class 1: a far-off but finite time is refused naming file, line, field.
+TEST(far_off_times_are_refused_with_file_line_field) {
+    CHECK_THROWS(read_tracks_csv(write_temp("far.csv", "t,agent_id,x,y\n0,a,1,2\n1e19,a,1,2\n")),
+                 "far.csv:3: field 't': time 1e+19 s is more than 1e+12 s from 0");
+    CHECK_THROWS(read_tracks_csv(write_temp("unit.csv", "t,agent_id,x,y\n2,a,1,2\n"), {}, 1e308),
+                 "unit.csv:2: field 't': not a finite number (inf)");
+    CHECK_THROWS(table_from_rows({0.0, -4e15}, {"a", "b"}, {{0, 0}, {1, 1}}),
+                 "<arrays>:2: field 'time': time -4e+15 s is more than 1e+12 s from 0");
+}
+
+// Issue 17, class 10: one parsing rule per case, the Python reader's.
+TEST(parsing_rules_match_the_python_reader) {
+    const std::string head = "t,agent_id,x,y\n";
+    for (const char* cell : {"\xEF\xBC\x91\xEF\xBC\x92", "\xC2\xA0" "1.5", "1.5\xE2\x80\xA8",
+                             "\x1c" "1"}) {
+        CHECK_THROWS(read_tracks_csv(write_temp("num.csv", head + "0,a,1,2\n0.1,a," + cell + ",2\n")),
+                     "num.csv:3: field 'x': not a number");
+    }
+    // Ids keep Unicode whitespace and separators: five distinct agents.
+    const TrackTable ids = read_tracks_csv(write_temp(
+        "ids.csv", head + "0,a,1,2\n0,a\xC2\xA0,1,2\n0,\xC2\xA0" "a,1,2\n0,\"p\xE2\x80\xA8q\",1,2\n"
+                          "0,p\xC2\x85q,1,2\n"));
+    CHECK(ids.agent_names.size() == 5);
+    // Lines end at LF, CRLF or CR only; a quote left open closes at the end of its line.
+    const TrackTable cr = read_tracks_csv(
+        write_temp("cr.csv", "t,agent_id,x,y\r0,a,1,2\r\n0.1,a,1,2\n0.2,a\xE2\x80\xA8" "b,1,2\r"));
+    CHECK((cr.line == std::vector<std::int64_t>{2, 3, 4}));
+    CHECK_THROWS(read_tracks_csv(write_temp("quote.csv", head + "0,\"a\nb\",1,2\n")),
+                 "quote.csv:2: expected 4 fields, found 2");
+    // Strict UTF-8: overlong forms, surrogates, code points above U+10FFFF; the byte is named.
+    for (const char* bad : {"\xC0\x80", "\xED\xA0\x80", "\xF4\x90\x80\x80", "\xFF"}) {
+        CHECK_THROWS(read_tracks_csv(write_temp("utf8.csv", head + "0,a" + bad + ",1,2\n")),
+                     "not UTF-8 text (byte 18)");
+    }
+    // The first bad row in file order wins.
+    CHECK_THROWS(read_tracks_csv(write_temp("order.csv", head + "0,a,1,2\n0.1,,1,2\n0.2,a,x,2\n")),
+                 "order.csv:3: field 'agent_id': empty agent id");
+}
+
+// Issue 17, class 11: a sampling interval that means nothing, or hides coarse input.
+TEST(meaningless_dt_in_is_refused) {
+    std::vector<double> t;
+    std::vector<std::string> ids;
+    std::vector<Point> xy;
+    for (int i = 0; i < 20; ++i) {
+        t.push_back(i * 1.0);
+        ids.push_back("a");
+        xy.push_back({i * 0.1, 0.0});
+    }
+    const TrackTable table = table_from_rows(t, ids, xy);
+    const double inf = std::numeric_limits<double>::infinity();
+    for (const double dt_in : {0.0, -1.0, std::nan(""), -inf, inf}) {
+        CHECK_THROWS(resample(table, 0.4, dt_in), "field 'dt_in': input sampling interval must be");
+    }
+    CHECK_THROWS(resample(table, 0.4, 1e-9), "input is sampled every 1 s, coarser");
+}
+
+// Issue 17, class 12: messages are one line of printable ASCII.
+TEST(messages_are_printable_ascii) {
+    try {
+        read_tracks_csv(write_temp("ctl.csv", "t,agent_id,x,y\n0,a\x1c" "b,1,2\n0.1,a\x0b,1,x\n"));
+        CHECK(false);
+    } catch (const Error& err) {
+        const std::string what = err.what();
+        CHECK(std::all_of(what.begin(), what.end(), [](char c) { return c >= 0x20 && c < 0x7f; }));
+    }
+    CHECK(Error("p\xE2\x80\xA8q \xC3\xB1\t").what() == std::string("p\\u2028q \\xf1\\t"));
 }

@@ -197,3 +197,12 @@ TEST(bad_frames_are_refused_like_bad_rows) {
     CHECK_THROWS(OnlinePredictor(shared_predictor(), OnlineOptions{shared_predictor().spec().dt}),
                  "gap limit");
 }
+
+// Issue 17, class 13: a bad top_k is refused when the stream is set up, not at the first step.
+TEST(bad_top_k_is_refused_at_construction) {
+    for (const int top_k : {-1, shared_predictor().modes() + 1}) {
+        OnlineOptions options;
+        options.top_k = top_k;
+        CHECK_THROWS(OnlinePredictor(shared_predictor(), options), "top_k must be between 1");
+    }
+}

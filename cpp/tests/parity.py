@@ -35,6 +35,8 @@ class Case:
     fmt: str = "csv"  # output format: csv or json
     bad: bool = False  # bad input: only exit code and message are compared
     golden: bool = True  # also stored (one busy time, two modes) by --write-golden
+    model: Path | None = None  # instead of --model
+    out_is_src: bool = False  # --out names the input, which must survive unchanged
 
 
 def world(rng: np.random.Generator, agents: int, seconds: float, rate_hz: float,
@@ -109,6 +111,27 @@ def edge_cases(work: Path) -> list[Case]:
     names = {"ped0": "a,b", "ped1": 'say "hi"', "ped2": "fußgänger", "ped3": "10", "ped4": "9"}
     rows = [(t, names[a], x, y) for t, a, x, y in rows]
     cases.append(Case("duplicates_and_ids", write(work / "duplicates_and_ids.csv", head, rows)))
+
+    # Ids that differ only by Unicode whitespace or line separators stay distinct agents; a
+    # 3000-character id costs its length once, not once per row (issue 17, classes 3 and 10).
+    rows = world(rng, 6, 12.0, 10.0)
+    names = {"ped0": "a", "ped1": "a\u00a0", "ped2": "p\u2028q", "ped3": "p\u0085q",
+             "ped4": "\u00f1" + "x" * 3000, "ped5": "\u3000b"}
+    cases.append(Case("unicode_ids", write(work / "unicode_ids.csv", head,
+                                           [(t, names[a], x, y) for t, a, x, y in rows])))
+
+    # Lines that end in a bare CR (old Mac) or CRLF, a byte-order mark, quoted ids.
+    rows = world(rng, 4, 12.0, 10.0)
+    text = "\ufefft,agent_id,x,y\r" + "".join(
+        f'{t},"{a}",{x:.4f},{y:.4f}' + ("\r\n" if i % 2 else "\r")
+        for i, (t, a, x, y) in enumerate(rows))
+    (work / "cr_lines.csv").write_bytes(text.encode())
+    cases.append(Case("cr_lines", work / "cr_lines.csv"))
+
+    # More agents at one time than fit a selection block (issue 17, class 2).
+    rows = [(round(f * 0.1, 1), f"c{n:03d}", 1.3 * (n % 20) + 0.2 * f, 1.7 * (n // 20))
+            for n in range(300) for f in range(36)]
+    cases.append(Case("crowd", write(work / "crowd.csv", head, rows), golden=False))
     return cases
 
 
@@ -118,16 +141,80 @@ def bad_inputs(work: Path) -> list[Case]:
              "dup": head + "0,a,1,2\n0,a,1,3\n", "nocol": "t,id,x,y\n0,a,1,2\n",
              "width": head + "0,a,1\n", "empty": "",
              # Finite, but 1e300 m apart: float32 overflow in the target frame.
-             "far": head + "".join(f"{i / 10},a,{(i - 20) * 1e299},0\n" for i in range(41))}
+             "far": head + "".join(f"{i / 10},a,{(i - 20) * 1e299},0\n" for i in range(41)),
+             # Issue 17: one far-off time (class 1); Unicode digits and spaces in numbers, a
+             # quoted field left open at the end of its line (class 10).
+             "far_time": head + "0,a,1,2\n0.1,a,1,2\n1e19,a,1,2\n",
+             "fullwidth": head + "0,a,1,2\n0.1,a,\uff11\uff12,2\n",
+             "nbsp_number": head + "0,a,1,2\n0.1,a,\u00a01.5,2\n",
+             "open_quote": head + '0,"a\nb",1,2\n',
+             "control_id": head + "0,a\x1cb,1,2\n0.1,a\x1cb,1,x\n"}
     cases = []
     for name, text in files.items():
         path = work / f"bad_{name}.csv"
         path.write_text(text)
         cases.append(Case(f"bad_{name}", path, bad=True))
+    overlong = work / "bad_utf8.csv"
+    overlong.write_bytes(head.encode() + b"0,a\xc0\x80,1,2\n")
+    cases.append(Case("bad_utf8", overlong, bad=True))
     tracks = work / "stationary.csv"
     cases.append(Case("bad_at", tracks, ["--at", "0.123"], bad=True))
+    cases.append(Case("bad_at_huge", tracks, ["--at", "1e20"], bad=True))
     cases.append(Case("bad_top_k", tracks, ["--top-k", "99"], bad=True))
+    cases.append(Case("bad_top_k_zero", tracks, ["--top-k", "0"], bad=True))
     cases.append(Case("bad_coarse", tracks, ["--time-unit", "10"], bad=True))
+    cases.append(Case("bad_unit_overflow", tracks, ["--time-unit", "1e308"], bad=True))
+    # Issue 17, class 11: sampling intervals that mean nothing, or hide coarse input.
+    for name, value in (("zero", "0"), ("negative", "-1"), ("nan", "nan"), ("tiny", "1e-9")):
+        args = ["--dt-in", value] + (["--time-unit", "10"] if name == "tiny" else [])
+        cases.append(Case(f"bad_dt_in_{name}", tracks, args, bad=True))
+    cases.append(Case("bad_out_is_input", tracks, bad=True, out_is_src=True))
+    return cases
+
+
+def hostile_models(work: Path, model: Path) -> list[Case]:
+    """Models whose metadata or outputs break the contract (issue 17, classes 7 and 8)."""
+    import onnx
+    from onnx import helper, numpy_helper
+
+    base = onnx.load(str(model))
+    cases = []
+
+    def variant(name: str, edit) -> None:
+        copy = onnx.ModelProto()
+        copy.CopyFrom(base)
+        edit(copy)
+        path = work / f"model_{name}.onnx"
+        onnx.save(copy, str(path))
+        cases.append(Case(f"bad_model_{name}", work / "stationary.csv", bad=True, model=path))
+
+    def props(**values: str):
+        def edit(m) -> None:
+            for prop in m.metadata_props:
+                prop.value = values.get(prop.key.removeprefix("gcf."), prop.value)
+        return edit
+
+    def zero_probabilities(m) -> None:
+        raw = "probabilities_raw"
+        for node in m.graph.node:
+            node.output[:] = [raw if o == "probabilities" else o for o in node.output]
+            node.input[:] = [raw if i == "probabilities" else i for i in node.input]
+        m.graph.initializer.append(numpy_helper.from_array(np.zeros((), np.float32), "zero"))
+        m.graph.node.append(helper.make_node("Mul", [raw, "zero"], ["probabilities"]))
+
+    def fixed_batch(m) -> None:
+        for tensor in m.graph.input:
+            tensor.type.tensor_type.shape.dim[0].dim_value = 4
+
+    variant("dt_inf", props(dt="Infinity"))
+    variant("dt_text", props(dt='"0.4"'))
+    variant("top_k_zero", props(top_k="0"))
+    variant("top_k_float", props(top_k="2.5"))
+    variant("t_pred_huge", props(t_pred="1000000000"))
+    variant("n_max_huge", props(n_max="100000"))
+    variant("flag_text", props(target_as_neighbor='"yes"'))
+    variant("zero_probabilities", zero_probabilities)
+    variant("fixed_batch", fixed_batch)
     return cases
 
 
@@ -217,16 +304,22 @@ def main() -> int:
                   Case("sample_json", sample, fmt="json")]
     else:
         print(f"warning: no sample CSV at {opts.sample}; generated cases only")
-    cases += edge_cases(work) + bad_inputs(work)
+    cases += edge_cases(work) + bad_inputs(work) + hostile_models(work, Path(opts.model))
 
     failures, golden = 0, []
     for case in cases:
         outs = {side: work / "out" / f"{case.name}.{side}.{case.fmt}" for side in ("py", "cpp")}
-        py = run([opts.python, "-m", "gcf_rt.cli", "predict", str(case.src), "--model", opts.model,
+        if case.out_is_src:
+            outs = {side: case.src for side in outs}
+        before = case.src.read_bytes()
+        model = str(case.model or opts.model)
+        py = run([opts.python, "-m", "gcf_rt.cli", "predict", str(case.src), "--model", model,
                   *case.args, "--out", str(outs["py"])])
-        cpp = run([opts.cpp, str(case.src), "--model", opts.model, *case.args,
+        cpp = run([opts.cpp, str(case.src), "--model", model, *case.args,
                    "--out", str(outs["cpp"])])
         problems = []
+        if case.src.read_bytes() != before:
+            problems.append("the input file changed")
         if py.returncode != cpp.returncode:
             problems.append(f"exit {cpp.returncode}, Python {py.returncode}")
         py_msg, cpp_msg = message(py.stderr, "gcf-rt"), message(cpp.stderr, "gcf_predict")

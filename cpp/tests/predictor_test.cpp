@@ -10,6 +10,7 @@
 
 #include "check.hpp"
 #include "gcf/predictor.hpp"
+#include "gcf/track_prediction.hpp"
 #include "onnx_props.hpp"
 #include "scene_fixtures.hpp"
 
@@ -260,4 +261,55 @@ TEST(models_with_wrong_metadata_are_refused) {
     const int n_max = shared_predictor().spec().n_max;
     CHECK_THROWS(Predictor(with_props("nmax.onnx", edit("gcf.n_max", std::to_string(n_max + 1)))),
                  "has shape");
+}
+
+// Issue 17, class 13: thread counts beyond the cores stall a machine; refused.
+TEST(thread_counts_beyond_the_cores_are_refused) {
+    CHECK_THROWS(Predictor(model_path(), Options{10000, 1, false, 8}), "cores here");
+    CHECK_THROWS(Predictor(model_path(), Options{1, 10000, false, 8}), "cores here");
+}
+
+// Issue 16/17: the track pipeline in the library, block by block of Options::max_batch scenes,
+// each block's scenes in step then agent order, the same numbers whatever the block size.
+TEST(predict_tracks_streams_blocks_of_max_batch) {
+    std::vector<double> t;
+    std::vector<std::string> ids;
+    std::vector<Point> xy;
+    for (int a = 0; a < 6; ++a) {
+        for (int i = 0; i < 60; ++i) {
+            t.push_back(i * 0.1);
+            ids.push_back("p" + std::to_string(a));
+            xy.push_back({a * 2.0 + i * 0.1, a * 1.0 - i * 0.05});
+        }
+    }
+    const TrackTable table = table_from_rows(t, ids, xy);
+    const auto run = [&](int max_batch, std::vector<TrackBlock>& blocks) {
+        const Predictor predictor(model_path(), Options{1, 1, false, max_batch});
+        return predict_tracks(predictor, table, std::nullopt, 2, std::nullopt,
+                              [&](const TrackBlock& block) { blocks.push_back(block); });
+    };
+    std::vector<TrackBlock> small, large;
+    const auto skipped = run(7, small);
+    run(1000, large);
+    CHECK(skipped.empty() && large.size() == 1 && small.size() > 2);
+    std::size_t row = 0;
+    std::int64_t last_step = -1;
+    for (const TrackBlock& block : small) {
+        CHECK(block.predictions.size() <= 7 + table.agent_names.size());  // never splits a step
+        CHECK(block.step.front() > last_step);
+        for (std::size_t i = 0; i < block.predictions.size(); ++i, ++row) {
+            CHECK(block.step[i] == large[0].step[row] && block.agent[i] == large[0].agent[row]);
+            CHECK(block.predictions[i].modes == 2);
+            CHECK_NEAR(block.predictions[i].trajectories[0].x,
+                       large[0].predictions[row].trajectories[0].x, 1e-4);
+        }
+        last_step = block.step.back();
+    }
+    CHECK(row == large[0].predictions.size());
+    CHECK_THROWS(predict_tracks(shared_predictor(), table, 1e20, std::nullopt, std::nullopt,
+                                [](const TrackBlock&) {}),
+                 "field 'at': prediction time 1e+20 s is not on the model grid");
+    CHECK_THROWS(predict_tracks(shared_predictor(), table, std::nullopt, 0, std::nullopt,
+                                [](const TrackBlock&) {}),
+                 "top_k must be between 1");
 }

@@ -224,6 +224,7 @@ void PredictionWriter::write(const TrackBlock& block, const std::vector<std::str
             write_csv_scene(id, block.step[i], block.predictions[i], dt_, time_unit_, *out_);
         }
         ++scenes_;
+        if (!*out_) fail(errno);  // at once, while errno still names the failed write
     }
     check();
 }
@@ -240,12 +241,13 @@ void PredictionWriter::commit() {
     committed_ = true;
 }
 
-// Flushes, and turns a failed write into its error (errno as the stream left it).
+// Flushes, and turns a failed write into its error.
 void PredictionWriter::check() {
-    errno = 0;
     out_->flush();
-    if (*out_) return;
-    const int err = errno;
+    if (!*out_) fail(errno);
+}
+
+void PredictionWriter::fail(int err) const {
     if (!path_ && err == EPIPE) throw BrokenPipe();
     throw Error(write_error(err), path_ ? *path_ : "<stdout>");
 }

@@ -43,6 +43,7 @@ public:
 
 private:
     void check();
+    [[noreturn]] void fail(int err) const;
 
     std::optional<std::string> path_;
     std::string temp_;

@@ -24,7 +24,8 @@ struct Options {
     int intra_threads = 1;        // threads inside one Run; 1 suits callers that parallelise
     int inter_threads = 1;        // threads across independent graph nodes
     bool allow_spinning = false;  // spinning ORT worker threads trade CPU for latency
-    int max_batch = 256;          // larger batches are run in chunks of this many scenes
+    int max_batch = 64;           // larger batches are run in chunks of this many scenes (and
+                                  // predict_tracks blocks): ORT's arena grows ~0.8 MB per scene
 };
 
 // One scene, as views into the caller's memory (nothing is copied or kept). Candidates at equal

@@ -20,7 +20,10 @@ from gcf_rt.track_pipeline import short_history_agents, step_blocks
 from gcf_rt.tracks import GridTracks, TrackTable, grid_step, resample
 
 SHIPPED_MODEL = "gcf_synth.onnx"
-DEFAULT_MAX_BATCH = 256
+# Scenes per block and per session run. onnxruntime's arena grows ~0.8 MB per scene of one run,
+# so 64 keeps a run near 50 MB (256 needed 200 MB) at the same throughput; the C++ Options
+# default is the same, so both runtimes feed onnxruntime the same batches.
+DEFAULT_MAX_BATCH = 64
 
 
 class Predictor:

@@ -1,6 +1,7 @@
 """`SceneSpec`: the facts that define a scene, shared by training, export and both runtimes."""
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -23,7 +24,7 @@ class SceneSpec:
     target_as_neighbor: bool = True
 
     def __post_init__(self) -> None:
-        if not (self.dt > 0 and self.t_obs >= 2 and self.t_pred >= 1 and self.radius > 0):
+        if not (self.dt > 0 and math.isfinite(self.dt) and self.t_obs >= 2 and self.t_pred >= 1 and self.radius > 0):
             raise GcfError(f"invalid scene spec {self}")
         if self.n_max < (2 if self.target_as_neighbor else 1):
             raise GcfError(f"n_max={self.n_max} leaves no neighbour slot")

@@ -57,7 +57,7 @@ def _lines(path: Path) -> Iterator[tuple[int, str]]:
 def _split_delimited(lines: list[tuple[int, str]], delimiter: str) -> list[Row]:
     reader = csv.reader((text for _, text in lines), delimiter=delimiter)
     cells = list(reader)
-    if reader.line_num != len(lines):  # a quote left open ran into the next line: split apart
+    if len(cells) != len(lines):  # a quote left open ran into the next line: split apart
         cells = [next(csv.reader([text], delimiter=delimiter), []) for _, text in lines]
     return [(number, row) for (number, _), row in zip(lines, cells)
             if any(c.strip(SPACE) for c in row)]

@@ -12,6 +12,7 @@ import math
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -52,13 +53,17 @@ class TrackTable:
     def __len__(self) -> int:
         return int(self.time.shape[0])
 
+    @cached_property
+    def order(self) -> np.ndarray:
+        """Row indices by agent, then time (ties in row order): sorted once, shared by duplicate
+        detection, the median interval and resampling."""
+        return np.lexsort((self.time, self.agent))
+
     def median_interval(self) -> float | None:
         """The median positive sampling interval within agents, in seconds (None if unknowable)."""
-        order = np.lexsort((self.time, self.agent))
-        t, a = self.time[order], self.agent[order]
-        steps = np.diff(t)[np.diff(a) == 0]
-        steps = steps[steps > 0]
-        return float(np.median(steps)) if steps.size else None
+        steps = np.concatenate([np.zeros(0)] + [
+            d[(d > 0) & same] for d, same in _consecutive(self)])
+        return float(np.median(steps, overwrite_input=True)) if steps.size else None
 
 
 @dataclass(frozen=True)
@@ -147,11 +152,15 @@ def _intern(ids: Iterable[str]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _ranked(table: dict[str, int], first_seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Codes numbered in first-seen order, renumbered in sorted-id order (np.unique's)."""
+    """Codes numbered in first-seen order, renumbered in sorted-id order (np.unique's). The ids
+    are Python strings (an object array): a fixed-width array would make every id as long as the
+    longest."""
     names = sorted(table)
-    rank = np.empty(len(names), dtype=np.int64)
+    rank = np.empty(len(names), dtype=first_seen.dtype)
     rank[[table[n] for n in names]] = np.arange(len(names))
-    return rank[first_seen], np.array(names, dtype=str)
+    ids = np.empty(len(names), dtype=object)
+    ids[:] = names
+    return rank[first_seen], ids
 
 
 def _table(time: np.ndarray, codes: np.ndarray, xy: np.ndarray, names: np.ndarray,
@@ -159,11 +168,20 @@ def _table(time: np.ndarray, codes: np.ndarray, xy: np.ndarray, names: np.ndarra
     return _drop_duplicates(TrackTable(time, codes, xy, names, line, source))
 
 
+def _consecutive(table: TrackTable, block: int = 1 << 20):
+    """Over rows in `TrackTable.order`, block by block (bounded temporaries): the time from each
+    row to the next, and whether the next is the same agent's."""
+    order, n = table.order, len(table)
+    for lo in range(0, n - 1, block):
+        rows = order[lo:min(lo + block, n - 1) + 1]
+        yield np.diff(table.time[rows]), np.diff(table.agent[rows]) == 0
+
+
 def _drop_duplicates(table: TrackTable) -> TrackTable:
-    order = np.lexsort((table.time, table.agent))
+    order = table.order
     # Same (agent, time) as the row before in that order; positions compared only there.
-    same_key = np.diff(table.time[order]) == 0
-    same_key &= np.diff(table.agent[order]) == 0
+    same_key = np.concatenate([np.zeros(0, bool)] + [(d == 0) & same
+                                                     for d, same in _consecutive(table)])
     if not same_key.any():
         return table
     pairs = np.flatnonzero(same_key)
@@ -210,10 +228,20 @@ def read_tracks_csv(path: str | Path, columns: ColumnMap = ColumnMap(), *, time_
             raise GcfError(f"missing column (have {names})", path=source, line=1 if header else None,
                            field=field)
         index[field] = names.index(field)
-    parser = _ChunkParser(columns, index, len(names), time_unit, source)
+    parser = _ChunkParser(columns, index, len(names), time_unit, source,
+                          _expected_rows(Path(path), first))
     for chunk in itertools.chain([first], chunks):
         parser.add(chunk)
     return parser.table()
+
+
+def _expected_rows(path: Path, rows: list[tuple[int, list[str]]]) -> int:
+    """About how many rows the file holds, from its size and its first rows' width in bytes."""
+    sample = rows[:1000]
+    if not sample:
+        return 0
+    width = sum(len(",".join(cells)) + 1 for _, cells in sample) / len(sample)
+    return int(path.stat().st_size / max(width, 1.0) * 1.1) + len(rows)
 
 
 class _ChunkParser:
@@ -224,23 +252,39 @@ class _ChunkParser:
     """
 
     def __init__(self, columns: ColumnMap, index: dict[str, int], width: int, time_unit: float,
-                 source: str) -> None:
+                 source: str, expected_rows: int) -> None:
         self.columns, self.index, self.width = columns, index, width
         self.time_unit, self.source = time_unit, source
         self.codes: dict[str, int] = {}
-        self.parts: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "x", "y", "a", "line")}
+        # Columns reserved once for the whole file: pages never written cost no memory, and no
+        # chunk list is left to fragment the heap.
+        self.rows = 0
+        self.time, self.xy = np.empty(expected_rows), np.empty((expected_rows, 2))
+        self.agent = np.empty(expected_rows, np.int32)
+        self.line = np.empty(expected_rows, np.int32)
+
+    def _reserve(self, extra: int) -> None:
+        if self.rows + extra <= len(self.time):
+            return
+        size = max(self.rows + extra, int(len(self.time) * 1.5))
+        for name in ("time", "xy", "agent", "line"):
+            old = getattr(self, name)
+            new = np.empty((size, *old.shape[1:]), old.dtype)
+            new[:self.rows] = old[:self.rows]
+            setattr(self, name, new)
 
     def add(self, rows: list[tuple[int, list[str]]]) -> None:
         if not rows:
             return
-        lines = np.fromiter((line for line, _ in rows), dtype=np.int64, count=len(rows))
+        lines = np.fromiter((line for line, _ in rows), dtype=np.int32, count=len(rows))
         short = next((i for i, (_, cells) in enumerate(rows) if len(cells) != self.width), None)
         good = rows if short is None else rows[:short]
         cols = self.columns
         column = lambda name: [cells[self.index[name]] for _, cells in good]  # noqa: E731
         time, bad_time = _parse_floats(column(cols.time))
         checked = len(good) if bad_time is None else bad_time[0]
-        seconds = time * self.time_unit
+        with np.errstate(over="ignore"):  # inf is refused just below
+            seconds = time * self.time_unit
         bad_time = _bad_time(seconds[:checked]) or bad_time
         x, bad_x = _parse_floats(column(cols.x))
         y, bad_y = _parse_floats(column(cols.y))
@@ -256,22 +300,19 @@ class _ChunkParser:
             raise GcfError(f"expected {self.width} fields, found {len(rows[short][1])}",
                            path=self.source, line=int(lines[short]))
         codes = self.codes
-        self.parts["a"].append(np.fromiter((codes.setdefault(i, len(codes)) for i in ids),
-                                           dtype=np.int64, count=len(ids)))
-        for key, values in (("t", seconds), ("x", x), ("y", y), ("line", lines)):
-            self.parts[key].append(values)
+        self._reserve(len(ids))
+        rows = slice(self.rows, self.rows + len(ids))
+        self.agent[rows] = np.fromiter((codes.setdefault(i, len(codes)) for i in ids),
+                                       dtype=np.int32, count=len(ids))
+        self.time[rows], self.xy[rows, 0], self.xy[rows, 1], self.line[rows] = seconds, x, y, lines
+        self.rows += len(ids)
 
     def table(self) -> TrackTable:
-        def join(key: str, dtype: type) -> np.ndarray:  # frees each column's chunks as it goes
-            return np.concatenate(self.parts.pop(key) or [np.zeros(0, dtype)])
-
-        time = join("t", np.float64)
-        xy = np.empty((time.shape[0], 2))
-        xy[:, 0] = join("x", np.float64)
-        xy[:, 1] = join("y", np.float64)
-        codes, names = _ranked(self.codes, join("a", np.int64))
+        n = self.rows
+        codes, names = _ranked(self.codes, self.agent[:n])
+        self.agent = None  # the first-seen codes, replaced by `codes`
         try:
-            return _table(time, codes, xy, names, join("line", np.int64), self.source)
+            return _table(self.time[:n], codes, self.xy[:n], names, self.line[:n], self.source)
         except GcfError as err:  # the internal field name, as the file names it
             field = self.columns.time if err.field == "time" else err.field
             raise GcfError(err.reason, path=err.path, line=err.line, field=field) from None
@@ -341,7 +382,7 @@ def resample(table: TrackTable, dt: float, *, dt_in: float | None = None) -> Gri
     segments. ``dt_in`` (seconds), if given, only serves `check_sampling`.
     """
     check_sampling(table, dt, dt_in)
-    order = np.lexsort((table.time, table.agent))
+    order = table.order
     a_all = table.agent[order]
     bounds = np.flatnonzero(np.diff(a_all)) + 1
     seg_agent, seg_start, seg_len, points = [], [], [], []

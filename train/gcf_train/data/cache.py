@@ -51,7 +51,10 @@ def cached_scenes(names: list[str], spec, options: dict[str, Any],
         tmp = folder.with_name(f"{folder.name}.{os.getpid()}.tmp")
         tmp.mkdir(parents=True, exist_ok=True)
         for field in _FIELDS:
-            np.save(tmp / f"{field}.npy", getattr(scenes, field), allow_pickle=False)
+            value = getattr(scenes, field)
+            if field == "agent_names":  # object array in memory; fixed-width on disk, no pickle
+                value = np.asarray(value, dtype=str)
+            np.save(tmp / f"{field}.npy", value, allow_pickle=False)
         (tmp / "done").write_text("")
         try:
             os.replace(tmp, folder)
