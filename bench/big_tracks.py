@@ -38,7 +38,7 @@ def main() -> None:
                 a[2] += a[4] / opts.rate
                 a[3] += a[5] / opts.rate
                 x, y = a[2] + rng.normal(0, 0.01), a[3] + rng.normal(0, 0.01)
-                lines.append(f"{t:.3f},ped{a[0]},{x:.4f},{y:.4f}\n")
+                lines.append(f"{t:.4f},ped{a[0]},{x:.4f},{y:.4f}\n")
             block = "".join(lines)
             out.write(block)
             written += len(block)

@@ -51,3 +51,10 @@ add_test(NAME parity COMMAND "${GCF_PYTHON}" "${CMAKE_CURRENT_SOURCE_DIR}/parity
          --cpp $<TARGET_FILE:gcf_predict> --model "${GCF_MODEL}" --sample "${GCF_SAMPLE_CSV}"
          --work "${CMAKE_CURRENT_BINARY_DIR}/parity")
 set_tests_properties(parity PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+
+# Both CLIs on seeded hostile tables (runtime/tests/test_rt_cli_fuzz.py; GCF_FUZZ_COUNT for more).
+add_test(NAME fuzz COMMAND "${GCF_PYTHON}" -m pytest -q -p no:cacheprovider
+         "${PROJECT_SOURCE_DIR}/../runtime/tests/test_rt_cli_fuzz.py"
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}/..")
+set_tests_properties(fuzz PROPERTIES TIMEOUT 600
+                     ENVIRONMENT "GCF_PREDICT=$<TARGET_FILE:gcf_predict>;GCF_RT_TEST_MODEL=${GCF_MODEL}")

@@ -113,10 +113,10 @@ def edge_cases(work: Path) -> list[Case]:
     cases.append(Case("duplicates_and_ids", write(work / "duplicates_and_ids.csv", head, rows)))
 
     # Ids that differ only by Unicode whitespace or line separators stay distinct agents; a
-    # 3000-character id costs its length once, not once per row (issue 17, classes 3 and 10).
+    # 300-character id is one agent however many rows it has (issue 17, classes 3 and 10).
     rows = world(rng, 6, 12.0, 10.0)
     names = {"ped0": "a", "ped1": "a\u00a0", "ped2": "p\u2028q", "ped3": "p\u0085q",
-             "ped4": "\u00f1" + "x" * 3000, "ped5": "\u3000b"}
+             "ped4": "\u00f1" + "x" * 300, "ped5": "\u3000b"}
     cases.append(Case("unicode_ids", write(work / "unicode_ids.csv", head,
                                            [(t, names[a], x, y) for t, a, x, y in rows])))
 

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from gcf_rt import GcfError, OnlinePredictor, TrackTable, build_scenes, resample, table_from_arrays
+from gcf_rt.tracks import to_grid
 
 from rt_strategies import track_tables
 
@@ -148,7 +149,7 @@ def test_online_equals_batch_on_hostile_tables(predictor, tracks):
     except GcfError:
         return
     with np.errstate(over="ignore", invalid="ignore"):
-        # dt_in: the batch refusal of coarse input has no online counterpart
-        batch = build_scenes(resample(table, spec.dt, dt_in=spec.dt), spec)
+        # to_grid: the batch refusal of coarse input has no online counterpart
+        batch = build_scenes(to_grid(table, spec.dt), spec)
     for online in _stream(OnlinePredictor(predictor), table).values():
         _assert_same_scenes(online, batch.take(batch.step == online.step[0]))

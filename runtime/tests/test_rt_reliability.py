@@ -207,20 +207,23 @@ def test_graph_outputs_that_contradict_the_metadata_are_refused(model_path, tmp_
     assert err.value.path == str(path)
 
 
-def test_fewer_returned_scenes_are_never_broadcast(predictor, sample_window, monkeypatch):
-    scenes = predictor.predict_tracks(sample_window).prediction
-    assert len(scenes) > 1
+def _outputs_edited(predictor, monkeypatch, edit) -> None:
+    """Make ``predictor``'s session return ``edit(outputs)`` instead of its outputs."""
     session = predictor._session
-    real_run = session.run
 
-    class FirstSceneOnly:
+    class Edited:
         def __getattr__(self, name):
             return getattr(session, name)
 
         def run(self, names, feed):
-            return [out[:1] for out in real_run(names, feed)]
+            return edit(session.run(names, feed))
 
-    monkeypatch.setattr(predictor, "_session", FirstSceneOnly())
+    monkeypatch.setattr(predictor, "_session", Edited())
+
+
+def test_fewer_returned_scenes_are_never_broadcast(predictor, sample_window, monkeypatch):
+    assert len(predictor.predict_tracks(sample_window).prediction) > 1
+    _outputs_edited(predictor, monkeypatch, lambda outputs: [out[:1] for out in outputs])
     with pytest.raises(GcfError, match="model output trajectories is .* for .* scenes"):
         predictor.predict_tracks(sample_window)
 
@@ -229,18 +232,8 @@ def test_fewer_returned_scenes_are_never_broadcast(predictor, sample_window, mon
 @pytest.mark.parametrize("scale", [0.0, -1.0, 3.0])
 def test_probabilities_that_are_no_distribution_are_refused(predictor, sample_window, monkeypatch,
                                                             scale):
-    session = predictor._session
-    real_run = session.run
-
-    class Scaled:
-        def __getattr__(self, name):
-            return getattr(session, name)
-
-        def run(self, names, feed):
-            traj, prob, *rest = real_run(names, feed)
-            return [traj, prob * scale, *rest]
-
-    monkeypatch.setattr(predictor, "_session", Scaled())
+    _outputs_edited(predictor, monkeypatch,
+                    lambda outputs: [outputs[0], outputs[1] * scale, *outputs[2:]])
     with pytest.raises(GcfError, match="model probabilities are not a distribution .* for agent"):
         predictor.predict_tracks(sample_window)
 

@@ -159,11 +159,6 @@ class AtomicFile:
                 self.temp.unlink(missing_ok=True)
 
 
-def write_csv(prediction: Prediction, stream: IO[str], time_unit: float) -> None:
-    csv.writer(stream, lineterminator="\n").writerow(CSV_HEADER)
-    write_csv_rows(prediction, stream, time_unit)
-
-
 def write_csv_rows(prediction: Prediction, stream: IO[str], time_unit: float) -> None:
     writer = csv.writer(stream, lineterminator="\n")
     for scene in _scenes(prediction, time_unit):

@@ -41,14 +41,6 @@ def check_plot_path(path: str | Path, *others: str | Path) -> None:
     refuse_overwrite(path, *others)
 
 
-def busiest_step(prediction: Prediction) -> int | None:
-    """The grid step with the most predicted agents (the latest such), or None if empty."""
-    if len(prediction) == 0:
-        return None
-    steps, counts = np.unique(prediction.step, return_counts=True)
-    return int(steps[counts == counts.max()][-1])
-
-
 def plot_step(path: str | Path, tracks: TrackTable, prediction: Prediction, step: int,
               history_s: float, time_unit: float = 1.0) -> None:
     """Save a figure of the predictions made at grid ``step``.

@@ -17,7 +17,7 @@ from gcf_rt.errors import GcfError
 
 # The whitespace both runtimes strip; every other character (U+00A0 included) is data.
 SPACE = " \t\n\r\v\f"
-CHUNK_LINES = 1 << 15  # lines per chunk: bounds the reader's memory, not the file's
+CHUNK_LINES = 1 << 13  # lines per chunk: bounds the reader's memory, not the file's
 _BOM = b"\xef\xbb\xbf"
 
 Row = tuple[int, list[str]]  # (line number, cells)

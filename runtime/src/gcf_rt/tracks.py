@@ -61,9 +61,12 @@ class TrackTable:
 
     def median_interval(self) -> float | None:
         """The median positive sampling interval within agents, in seconds (None if unknowable)."""
-        steps = np.concatenate([np.zeros(0)] + [
-            d[(d > 0) & same] for d, same in _consecutive(self)])
-        return float(np.median(steps, overwrite_input=True)) if steps.size else None
+        steps, count = np.empty(max(len(self) - 1, 0)), 0
+        for d, same in _consecutive(self):
+            d = d[(d > 0) & same]
+            steps[count:count + len(d)] = d
+            count += len(d)
+        return float(np.median(steps[:count], overwrite_input=True)) if count else None
 
 
 @dataclass(frozen=True)
@@ -382,6 +385,12 @@ def resample(table: TrackTable, dt: float, *, dt_in: float | None = None) -> Gri
     segments. ``dt_in`` (seconds), if given, only serves `check_sampling`.
     """
     check_sampling(table, dt, dt_in)
+    return to_grid(table, dt)
+
+
+def to_grid(table: TrackTable, dt: float) -> GridTracks:
+    """`resample` without `check_sampling`: what `OnlinePredictor`, which refuses no sampling
+    rate, matches."""
     order = table.order
     a_all = table.agent[order]
     bounds = np.flatnonzero(np.diff(a_all)) + 1
