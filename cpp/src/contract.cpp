@@ -22,8 +22,10 @@ std::vector<std::size_t> agent_time_order(const std::vector<double>& time,
                                           const std::vector<std::int64_t>& agent) {
     std::vector<std::size_t> order(time.size());
     std::iota(order.begin(), order.end(), std::size_t{0});
-    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-        return agent[a] != agent[b] ? agent[a] < agent[b] : time[a] < time[b];
+    // The row index breaks ties, which is stable_sort's order without its n-element buffer.
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+        if (agent[a] != agent[b]) return agent[a] < agent[b];
+        return time[a] != time[b] ? time[a] < time[b] : a < b;
     });
     return order;
 }
@@ -74,7 +76,7 @@ void SceneSpec::validate() const {
                ", radius=" + detail::py_str(radius) +
                ", target_as_neighbor=" + (target_as_neighbor ? "True" : "False") + ")";
     };
-    // Finite dt is a C++ addition: the grid arithmetic needs it.
+    // A finite dt, as SceneSpec.__post_init__ asks: the grid arithmetic needs it.
     if (!(dt > 0 && std::isfinite(dt) && t_obs >= 2 && t_pred >= 1 && radius > 0)) {
         throw Error("invalid scene spec " + text());
     }

@@ -13,6 +13,7 @@
 #include <fstream>
 #include <deque>
 #include <iterator>
+#include <new>
 #include <unordered_map>
 #include <sstream>
 #include <utility>
@@ -73,6 +74,9 @@ std::size_t utf8_sequence(std::string_view text, std::size_t i) {
     return len;
 }
 
+// A lower bound on the bytes of a typical row ("0.1,a,1.5,2.5\n"), to reserve the columns.
+constexpr std::size_t kMinRowBytes = 16;
+
 // The file's lines, without terminators: they end at \n, \r\n or \r only (text_rows._lines).
 class LineReader {
 public:
@@ -82,7 +86,11 @@ public:
         if (std::filesystem::is_directory(path, ec)) throw Error("cannot read: is a directory", path);
         in_.open(path, std::ios::binary);
         if (!in_) throw Error("cannot read: " + std::string(std::strerror(errno)), path);
+        const auto size = std::filesystem::file_size(path, ec);
+        size_ = ec ? 0 : static_cast<std::size_t>(size);  // a pipe: unknown
     }
+
+    std::size_t size_bytes() const { return size_; }
 
     // The next line and its number; false at the end of the file.
     bool next(std::string& line, long long& number) {
@@ -135,6 +143,7 @@ private:
     std::deque<std::string> pending_;
     long long number_ = 0;
     std::size_t offset_ = 0;
+    std::size_t size_ = 0;
     bool first_ = true;
 };
 
@@ -248,6 +257,18 @@ public:
         y_ = column_of(columns.y, header_line);
     }
 
+    // Room for `rows` rows at once: pages never written cost no memory, and the columns are not
+    // copied as they grow.
+    void reserve(std::size_t rows) {
+        try {
+            table_.time.reserve(rows);
+            table_.agent.reserve(rows);
+            table_.xy.reserve(rows);
+            table_.line.reserve(rows);
+        } catch (const std::bad_alloc&) {  // only an optimisation: grow as needed instead
+        }
+    }
+
     void add(const Row& row) {
         if (row.cells.size() != width_) {
             throw Error("expected " + std::to_string(width_) + " fields, found " +
@@ -333,6 +354,7 @@ TrackTable read_tracks_csv(const std::string& path, const ColumnMap& columns, do
     }
     RowParser parser(columns, names, header ? std::optional<long long>(1) : std::nullopt,
                      time_unit, path);
+    parser.reserve(lines.size_bytes() / kMinRowBytes);
     for (const Row& row : held) parser.add(row);
     while (auto row = next_row()) parser.add(*row);
     return std::move(parser).table();

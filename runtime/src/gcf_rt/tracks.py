@@ -38,8 +38,9 @@ _NOT_NUMERIC = re.compile("[^\x20-\x7e]")
 class TrackTable:
     """Validated raw rows. ``time`` in seconds, ``xy`` in metres, both float64.
 
-    ``agent`` indexes ``agent_names`` (the ids exactly as written in the source); ``line`` is each
-    row's line number in the source, for messages.
+    ``agent`` (integer codes) indexes ``agent_names`` (the ids exactly as written in the source,
+    sorted; an object array, so that one long id costs its length once); ``line`` is each row's
+    line number in the source, for messages.
     """
 
     time: np.ndarray
