@@ -24,7 +24,8 @@ struct Options {
     int intra_threads = 1;        // threads inside one Run; 1 suits callers that parallelise
     int inter_threads = 1;        // threads across independent graph nodes
     bool allow_spinning = false;  // spinning ORT worker threads trade CPU for latency
-    int max_batch = 256;          // larger batches are run in chunks of this many scenes
+    int max_batch = 64;           // larger batches are run in chunks of this many scenes (and
+                                  // predict_tracks blocks): ORT's arena grows ~0.8 MB per scene
 };
 
 // One scene, as views into the caller's memory (nothing is copied or kept). Candidates at equal
@@ -71,6 +72,7 @@ public:
     const ModelMetadata& metadata() const;
     const SceneSpec& spec() const;
     int modes() const;  // modes per Prediction by default: the model's top_k
+    const Options& options() const;
 
     // Thread-safe. top_k (1..modes(), 0 = modes()) keeps the most probable modes and
     // renormalises their probabilities. Throws gcf::Error for a bad top_k or bad scenes (NaN/inf,

@@ -1,7 +1,7 @@
 """`Predictor`: one onnxruntime session over a gcf export; world-frame scenes in and out."""
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from importlib import resources
 from pathlib import Path
 
@@ -12,15 +12,18 @@ from gcf_rt.contract import (NEIGHBOR_OBS, OUTPUT_NAMES, TARGET_OBS, check_top_k
                              model_feed)
 from gcf_rt.errors import GcfError
 from gcf_rt.explain import Explanation, explain
-from gcf_rt.finite import quiet_overflow, require_finite
-from gcf_rt.results import Prediction, TensorInfo, TrackPrediction
+from gcf_rt.finite import quiet_overflow, require_distribution, require_finite
+from gcf_rt.results import Prediction, TensorInfo, TrackPrediction, TrackStream
 from gcf_rt.scene import Scenes, build_scenes, empty_scenes, normalize
 from gcf_rt.session import DEFAULT_PROVIDERS, open_model
 from gcf_rt.track_pipeline import short_history_agents, step_blocks
-from gcf_rt.tracks import TrackTable, grid_step, resample
+from gcf_rt.tracks import GridTracks, TrackTable, grid_step, resample
 
 SHIPPED_MODEL = "gcf_synth.onnx"
-DEFAULT_MAX_BATCH = 256
+# Scenes per block and per session run. onnxruntime's arena grows ~0.8 MB per scene of one run,
+# so 64 keeps a run near 50 MB (256 needed 200 MB) at the same throughput; the C++ Options
+# default is the same, so both runtimes feed onnxruntime the same batches.
+DEFAULT_MAX_BATCH = 64
 
 
 class Predictor:
@@ -39,10 +42,11 @@ class Predictor:
         if model is None:
             with resources.as_file(resources.files("gcf_rt") / "models" / SHIPPED_MODEL) as path:
                 self.model_path = str(path)
-                self.metadata, self._session = open_model(path, threads, providers)
+                self.metadata, self._session, run_limit = open_model(path, threads, providers)
         else:
             self.model_path = str(model)
-            self.metadata, self._session = open_model(Path(model), threads, providers)
+            self.metadata, self._session, run_limit = open_model(Path(model), threads, providers)
+        self._run_batch = run_limit or max_batch  # scenes per session run
 
     @property
     def inputs(self) -> tuple[TensorInfo, ...]:
@@ -106,19 +110,34 @@ class Predictor:
         ``at`` (seconds, on the model grid) predicts only from that time; by default every grid
         step is used. ``dt_in`` is the input sampling interval, inferred when None. Agents that
         never have T_obs consecutive grid steps (or, with ``at``, are present then without enough
-        history) are skipped and returned by id.
+        history) are skipped and returned by id. `stream_tracks` gives the same block by block.
         """
+        stream = self.stream_tracks(tracks, at, top_k, dt_in=dt_in)
+        parts = list(stream.blocks) or [self.predict(empty_scenes(self.metadata.spec,
+                                                                  tracks.agent_names), top_k=top_k)]
+        return TrackPrediction(Prediction.concat(parts), stream.skipped_agents)
+
+    def stream_tracks(self, tracks: TrackTable, at: float | None = None,
+                      top_k: int | None = None, *, dt_in: float | None = None) -> TrackStream:
+        """`predict_tracks` one block of about ``max_batch`` scenes at a time, in step order: the
+        input is checked now, each block is built and predicted only when the iteration asks, so
+        memory is bounded by a block, not by the recording."""
         spec = self.metadata.spec
         grid = resample(tracks, spec.dt, dt_in=dt_in)
         steps = None if at is None else np.array([grid_step(at, spec.dt)])
-        with quiet_overflow():
-            parts = [self.predict(build_scenes(grid, spec, steps=block), top_k=top_k)
-                     for block in step_blocks(grid, spec.t_obs, steps, self.max_batch)]
-        if not parts:
-            parts = [self.predict(empty_scenes(spec, grid.agent_names), top_k=top_k)]
+        self._top_k(top_k)
         skipped = short_history_agents(grid, spec.t_obs, None if steps is None else steps[0])
-        return TrackPrediction(Prediction.concat(parts),
-                               tuple(str(name) for name in grid.agent_names[skipped]))
+        blocks = step_blocks(grid, spec.t_obs, steps, self.max_batch)
+        return TrackStream(self._predict_blocks(grid, blocks, top_k),
+                           tuple(str(name) for name in grid.agent_names[skipped]))
+
+    def _predict_blocks(self, grid: GridTracks, blocks: list[np.ndarray],
+                        top_k: int | None) -> Iterator[Prediction]:
+        for block in blocks:
+            with quiet_overflow():
+                prediction = self.predict(build_scenes(grid, self.metadata.spec, steps=block),
+                                          top_k=top_k)
+            yield prediction
 
     def _predict(self, scenes: Scenes, top_k: int | None, extra: Sequence[str], *,
                  with_ids: bool) -> tuple[Prediction, dict[str, np.ndarray]]:
@@ -131,8 +150,8 @@ class Predictor:
         modes = np.empty((n, k), dtype=np.int64)
         chunks = []
         with quiet_overflow():
-            for lo in range(0, n, self.max_batch):
-                rows = slice(lo, lo + self.max_batch)
+            for lo in range(0, n, self._run_batch):
+                rows = slice(lo, lo + self._run_batch)
                 trajectories[rows], probabilities[rows], modes[rows], maps = self._run(
                     scenes.take(rows), k, extra)
                 chunks.append(maps)
@@ -142,6 +161,28 @@ class Predictor:
             return Prediction(trajectories, probabilities, modes, self.metadata.dt), maps
         return Prediction(trajectories, probabilities, modes, self.metadata.dt, scenes.agent,
                           scenes.step, scenes.agent_names), maps
+
+    def _check_outputs(self, n: int, k: int, trajectories: np.ndarray, probabilities: np.ndarray,
+                       modes: np.ndarray) -> None:
+        """Refuse outputs of another shape than the inputs imply: one row per scene given (never
+        one scene's answer spread over the others), at least k modes of t_pred points."""
+        t_pred = self.metadata.t_pred
+        modes_out = trajectories.shape[1] if trajectories.ndim == 4 else 0
+        if trajectories.ndim == 4 and modes_out < k:
+            raise GcfError(f"model returned {modes_out} modes, metadata promises "
+                           f"{self.metadata.top_k}", path=self.model_path)
+        want = {"trajectories": (trajectories, (n, modes_out, t_pred, 2)),
+                "probabilities": (probabilities, (n, modes_out)),
+                "mode_indices": (modes, (n, modes_out))}
+        for name, (array, shape) in want.items():
+            if array.shape != shape:
+                raise GcfError(f"model output {name} is {list(array.shape)} for {n} scenes; the "
+                               f"contract needs {list(shape)}", path=self.model_path)
+
+    def resolve_top_k(self, top_k: int | None) -> int:
+        """The modes a prediction keeps: ``top_k`` if valid (1..the model's), else GcfError;
+        the model's own top-k for None."""
+        return self._top_k(top_k)
 
     def _top_k(self, top_k: int | None) -> int:
         if top_k is None:
@@ -178,11 +219,10 @@ class Predictor:
             require_finite(feed[name], f"{name} in the target frame (float32)", scenes, dt)
         trajectories, probabilities, modes, *maps = self._session.run(
             [*OUTPUT_NAMES, *extra], feed)
-        if trajectories.shape[1] < k:
-            raise GcfError(f"model returned {trajectories.shape[1]} modes, metadata promises "
-                           f"{self.metadata.top_k}", path=self.model_path)
+        self._check_outputs(len(scenes), k, trajectories, probabilities, modes)
         require_finite(trajectories, "model trajectories", scenes, dt)
         require_finite(probabilities, "model probabilities", scenes, dt)
+        require_distribution(probabilities, scenes, dt)
         probabilities = probabilities[:, :k].astype(np.float64)
         probabilities /= probabilities.sum(axis=1, keepdims=True)
         return inputs.frame.inverse(trajectories[:, :k]), probabilities, modes[:, :k], maps

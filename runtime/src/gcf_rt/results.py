@@ -1,7 +1,7 @@
 """What a `Predictor` returns: world-frame predictions, track results and tensor descriptions."""
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -56,6 +56,13 @@ class Prediction:
         """Each scene's target id as written in the source."""
         return None if self.agent is None else self.agent_names[self.agent]
 
+    def take(self, index: np.ndarray | slice) -> Prediction:
+        """The scenes at ``index``."""
+        pick = lambda a: None if a is None else a[index]  # noqa: E731
+        return Prediction(self.trajectories[index], self.probabilities[index],
+                          self.mode_indices[index], self.dt, pick(self.agent), pick(self.step),
+                          self.agent_names)
+
     @staticmethod
     def concat(parts: Sequence[Prediction]) -> Prediction:
         """Join predictions of the same model and agent names."""
@@ -64,6 +71,15 @@ class Prediction:
                              else np.concatenate([getattr(p, name) for p in parts]))
         return Prediction(join("trajectories"), join("probabilities"), join("mode_indices"),
                           first.dt, join("agent"), join("step"), first.agent_names)
+
+
+@dataclass(frozen=True)
+class TrackStream:
+    """`Predictor.stream_tracks` result: predictions block by block (each in step, then agent
+    order; blocks in step order), and the agents left out for too little history."""
+
+    blocks: Iterator[Prediction]
+    skipped_agents: tuple[str, ...]
 
 
 @dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly
