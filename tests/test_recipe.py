@@ -13,6 +13,7 @@ import torch
 from gcf_rt.errors import GcfError
 from gcf_train import distributed as dist
 from gcf_train.config import TrainConfig, load_config
+from gcf_train.data.sources import load_split
 from gcf_train.modes import mode_bank_futures, smooth, stretched_prefix
 from gcf_train.schedule import learning_rate
 from gcf_train.train import RunState, augmentation_scales, train
@@ -124,3 +125,27 @@ def test_bf16_run_with_a_schedule_and_early_stopping(tmp_path):
     assert all(math.isfinite(r["train_loss"]) for r in records)
     # the last step of epoch 2 lies between the schedule's values at epochs 1 and 2
     assert learning_rate(config.train, 2.0) < records[1]["lr"] < learning_rate(config.train, 1.0)
+
+
+def test_init_carries_weights_and_modes_but_not_the_optimizer(smoke_run, tmp_path):
+    from gcf_train.checkpoint import load_checkpoint
+
+    source = load_checkpoint(smoke_run / "best.pt")
+    config = load_config(CONFIGS / "smoke.toml", ["train.lr=1e-12", "data.train_seeds=[3]"])
+    train(config, tmp_path, init=smoke_run / "best.pt", show_progress=False)
+    tuned = load_checkpoint(tmp_path / "last.pt")
+    torch.testing.assert_close(tuned.model.modes, source.model.modes, rtol=0, atol=0)
+    for name, weight in source.model.state_dict().items():  # a 1e-12 rate moves nothing
+        torch.testing.assert_close(tuned.model.state_dict()[name], weight)
+    # a fresh Adam: its step count is this run's one epoch, not the source's on top
+    n_train = len(load_split(config.data, config.scene, "train"))
+    batches = len(dist.EpochSampler(n_train, config.train.batch_size, 0, dist.World()))
+    assert {int(s["step"]) for s in tuned.raw["optimizer"]["state"].values()} == {batches}
+    assert tuned.config.data.train_seeds == [3]  # the new run's data, not the checkpoint's
+
+
+def test_init_refuses_a_checkpoint_of_another_shape(smoke_run, tmp_path):
+    config = load_config(CONFIGS / "smoke.toml", ["model.d_model=64"])
+    with pytest.raises(GcfError, match=r"--init: the checkpoint has model.d_model=32, the "
+                                       r"config 64"):
+        train(config, tmp_path, init=smoke_run / "best.pt", show_progress=False)

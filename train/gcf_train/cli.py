@@ -40,6 +40,8 @@ def train(config: Path = typer.Option(..., "--config", "-c", help="TOML preset (
           overrides: List[str] = typer.Option([], "--set", help="Override: section.key=value."),
           variant: Optional[str] = typer.Option(None, help=f"{' | '.join(VARIANTS)}."),
           resume: bool = typer.Option(False, help="Continue from OUT/last.pt."),
+          init: Optional[Path] = typer.Option(None, help="Warm start: a new run from this "
+                                              "checkpoint's weights and motion modes."),
           progress: bool = typer.Option(True, help="Show the progress bar."),
           nproc: int = typer.Option(1, help="Processes on this machine (wraps torchrun)."),
           dist_backend: str = typer.Option("auto", help="auto (nccl on GPU, else gloo) | gloo "
@@ -54,7 +56,8 @@ def train(config: Path = typer.Option(..., "--config", "-c", help="TOML preset (
     cfg = load_config(config, overrides, variant)
     if nproc > 1:
         raise typer.Exit(_torchrun(nproc))
-    best = run_training(cfg, out, resume=resume, show_progress=progress, backend=dist_backend)
+    best = run_training(cfg, out, resume=resume, init=init, show_progress=progress,
+                        backend=dist_backend)
     if os.environ.get("RANK", "0") == "0":
             typer.echo(f"best validation: minADE {best['minADE']:.4f}  minFDE "
                    f"{best['minFDE']:.4f}  -> {out / 'best.pt'}")

@@ -102,9 +102,35 @@ class RunState:
         return patience > 0 and self.best_epoch >= 0 and epoch - 1 - self.best_epoch >= patience
 
 
-def _start(config: RunConfig, out_dir: Path, resume: bool, train_scenes: Scenes,
-           world: dist.World, device: torch.device) -> RunState:
-    """A new run (motion modes, fresh model and optimizer) or the state of OUT/last.pt."""
+# What a warm start must share with its checkpoint: the fields that shape the weights or change
+# what they compute. Everything else (data, budget, recipe, dropout, top-k) is the new run's own.
+WEIGHT_FIELDS = ("encoder", "decoder", "d_model", "heads", "encoder_layers", "decoder_layers",
+                 "ffn_mult", "k_modes", "gate", "mae_attention", "hid_context_norm")
+SCENE_FIELDS = ("t_obs", "t_pred")
+
+
+def warm_start(config: RunConfig, init: Path, device: torch.device) -> GContextFormer:
+    """``--init``: a new model with the config's settings and the weights and motion modes of
+    the checkpoint at ``init``; refuses a checkpoint of another shape, naming the field."""
+    source = load_checkpoint(init)
+    pairs = [(f"model.{name}", getattr(source.config.model, name), getattr(config.model, name))
+             for name in WEIGHT_FIELDS]
+    pairs += [(f"scene.{name}", getattr(source.spec, name), getattr(config.scene, name))
+              for name in SCENE_FIELDS]
+    for key, theirs, ours in pairs:
+        if theirs != ours:
+            raise GcfError(f"--init: the checkpoint has {key}={theirs!r}, the config "
+                           f"{ours!r}; set --set {key}={theirs!r} or train from scratch",
+                           path=str(init))
+    model = GContextFormer(config.model, config.scene, source.model.modes)
+    model.load_state_dict(source.model.state_dict())
+    return model.to(device)
+
+
+def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
+           train_scenes: Scenes, world: dist.World, device: torch.device) -> RunState:
+    """The state of OUT/last.pt (``resume``), or a new run: fresh optimizer, and either the
+    weights and modes of ``init`` or fresh ones with motion modes fitted to the data."""
     last = out_dir / "last.pt"
     if resume and last.is_file():
         saved = load_checkpoint(last)
@@ -117,10 +143,13 @@ def _start(config: RunConfig, out_dir: Path, resume: bool, train_scenes: Scenes,
         optimizer.load_state_dict(saved.raw["optimizer"])
         return RunState(core, optimizer, saved.epoch + 1, saved.raw["best_val_minFDE"],
                         saved.raw.get("best_epoch", saved.epoch), saved.raw["best_val_metrics"])
-    shape = (config.model.k_modes, config.scene.t_pred, 2)
-    modes = motion_modes(train_scenes, config) if world.is_main else None
-    modes = dist.broadcast_modes(world, modes, shape)
-    core = GContextFormer(config.model, config.scene, torch.from_numpy(modes)).to(device)
+    if init is not None:  # every rank reads the same file: nothing to broadcast
+        core = warm_start(config, init, device)
+    else:
+        shape = (config.model.k_modes, config.scene.t_pred, 2)
+        modes = motion_modes(train_scenes, config) if world.is_main else None
+        modes = dist.broadcast_modes(world, modes, shape)
+        core = GContextFormer(config.model, config.scene, torch.from_numpy(modes)).to(device)
     if world.is_main:
         (out_dir / "metrics.jsonl").write_text("")
     return RunState(core, torch.optim.Adam(core.parameters(), lr=config.train.lr))
@@ -171,20 +200,22 @@ def _save_epoch(out_dir: Path, state: RunState, config: RunConfig, epoch: int,
                     {**summary, "optimizer": state.optimizer.state_dict()})
 
 
-def train(config: RunConfig, out_dir: Path, *, resume: bool = False, show_progress: bool = True,
-          backend: str = "auto") -> dict[str, float]:
+def train(config: RunConfig, out_dir: Path, *, resume: bool = False, init: Path | None = None,
+          show_progress: bool = True, backend: str = "auto") -> dict[str, float]:
     """Train one model; returns the best validation metrics. Rank 0 writes best.pt, last.pt,
-    config.json and metrics.jsonl in ``out_dir``; with ``resume`` it continues from last.pt."""
+    config.json and metrics.jsonl in ``out_dir``; with ``resume`` it continues from last.pt;
+    ``init`` warm-starts a new run from another checkpoint's weights and motion modes."""
     device = dist.resolve_device(config.train.device)
     world = dist.init_world(backend, device)
     try:
-        return _train(config, out_dir, resume, show_progress and world.is_main, world, device)
+        return _train(config, out_dir, resume, init, show_progress and world.is_main, world,
+                      device)
     finally:
         dist.close_world(world)
 
 
-def _train(config: RunConfig, out_dir: Path, resume: bool, show_progress: bool,
-           world: dist.World, device: torch.device) -> dict[str, float]:
+def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
+           show_progress: bool, world: dist.World, device: torch.device) -> dict[str, float]:
     torch.set_num_threads(max(1, config.train.threads // world.local_size))
     torch.manual_seed(config.train.seed)
     if world.is_main:
@@ -200,7 +231,7 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, show_progress: bool,
               f"{(dropped > 0).mean():.2%} of training scenes had more neighbours within "
               f"{config.scene.radius:g} m than N_max={config.scene.n_max} slots (at most "
               f"{dropped.max()} dropped)", flush=True)
-    state = _start(config, out_dir, resume, train_scenes, world, device)
+    state = _start(config, out_dir, resume, init, train_scenes, world, device)
     model = dist.wrap(world, state.core, device)
     objective = GcfObjective(config.loss)
     n_train, epochs, patience = len(train_scenes), config.train.epochs, config.train.patience
