@@ -75,3 +75,16 @@ def test_bad_input_is_one_line_and_exit_2(args, message):
     result = runner.invoke(app, args)
     assert result.exit_code == 2, result.output
     assert message in result.output and "Traceback" not in result.output
+
+
+def test_chunked_evaluation_equals_the_whole_split(smoke_run):
+    """Scoring in chunks (memory bounded by the chunk) gives the metrics of one pass to the last
+    digit, CVaR's tail included."""
+    from gcf_train.checkpoint import load_checkpoint
+    from gcf_train.evaluate import evaluate
+
+    ckpt = load_checkpoint(smoke_run / "best.pt")
+    whole = evaluate(ckpt, chunk=512 * 1000)
+    chunked = evaluate(ckpt, chunk=512)
+    assert chunked["samples"] == whole["samples"] > 512
+    assert chunked == whole

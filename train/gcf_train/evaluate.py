@@ -6,13 +6,14 @@ from pathlib import Path
 
 import numpy as np
 
+from gcf_rt.errors import GcfError
 from gcf_rt.scene import normalize
 from gcf_train.checkpoint import Checkpoint
 from gcf_train.config import DataConfig
 from gcf_train.data import eth_ucy
 from gcf_train.data.sources import load_split
-from gcf_train.inference import constant_velocity, predict_normalized
-from gcf_train.metrics import compute_all, standard_metrics
+from gcf_train.inference import INFERENCE_BATCH, constant_velocity, predict_normalized
+from gcf_train.metrics import results, standard_metrics, update_all
 
 
 def resolve_source(data: DataConfig, source: str | None) -> tuple[DataConfig, str | None]:
@@ -29,19 +30,31 @@ def resolve_source(data: DataConfig, source: str | None) -> tuple[DataConfig, st
     return replace(data, source="csv", name=Path(source).name, test_files=[source]), "test"
 
 
+# Scenes scored at a time: memory stays bounded by the chunk, not by the split (69k scenes of the
+# synthetic test split would hold GBs of predictions at once).
+CHUNK = 8 * INFERENCE_BATCH
+
+
 def evaluate(checkpoint: Checkpoint, source: str | None = None, split: str = "test",
-             top_k: int | None = None) -> dict:
-    """Metrics per predictor (``{variant: {...}, "cv": {...}}``) plus the sample count."""
+             top_k: int | None = None, chunk: int = CHUNK) -> dict:
+    """Metrics per predictor (``{variant: {...}, "cv": {...}}``) plus the sample count, scored
+    ``chunk`` scenes at a time (a multiple of the inference batch, so that the predictions are
+    those of one pass over the whole split)."""
+    if chunk % INFERENCE_BATCH:
+        raise GcfError(f"evaluation chunk {chunk} is not a multiple of {INFERENCE_BATCH}")
     data, forced_split = resolve_source(checkpoint.config.data, source)
     split = forced_split or split
     spec = checkpoint.spec
     scenes = load_split(replace(data, eval_stride=1), spec, split)
-    norm = normalize(scenes)
     k = top_k or checkpoint.config.model.top_k
-    traj, prob, _ = predict_normalized(checkpoint.model, norm, k)
-    world = norm.frame.inverse(traj)
-    model_metrics = compute_all(standard_metrics(), world, prob, scenes.target_future)
-    cv = constant_velocity(scenes.target_obs, spec.t_pred)
-    cv_metrics = compute_all(standard_metrics(), cv, np.ones((len(cv), 1)), scenes.target_future)
-    return {checkpoint.config.model.variant: model_metrics, "cv": cv_metrics,
-            "samples": len(scenes), "data": data.name, "split": split, "top_k": k}
+    model_metrics, cv_metrics = standard_metrics(), standard_metrics()
+    for lo in range(0, len(scenes), chunk):
+        part = scenes.take(np.arange(lo, min(lo + chunk, len(scenes))))
+        norm = normalize(part)
+        traj, prob, _ = predict_normalized(checkpoint.model, norm, k)
+        update_all(model_metrics, norm.frame.inverse(traj), prob, part.target_future)
+        cv = constant_velocity(part.target_obs, spec.t_pred)
+        update_all(cv_metrics, cv, np.ones((len(cv), 1)), part.target_future)
+    return {checkpoint.config.model.variant: results(model_metrics),
+            "cv": results(cv_metrics), "samples": len(scenes), "data": data.name,
+            "split": split, "top_k": k}

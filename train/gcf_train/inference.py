@@ -8,9 +8,14 @@ from gcf_rt.scene import NormalizedScenes
 from gcf_train.model import GContextFormer
 
 
+# Scenes per forward pass. Float results depend slightly on the batch a scene is in, so callers
+# that split a set into chunks keep them whole multiples of this to get bitwise the same outputs.
+INFERENCE_BATCH = 512
+
+
 @torch.inference_mode()
 def predict_normalized(model: GContextFormer, scenes: NormalizedScenes, top_k: int,
-                       batch_size: int = 512) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       batch_size: int = INFERENCE_BATCH) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Trajectories [B, k, T, 2] (target frame), probabilities [B, k], mode indices [B, k]."""
     was_training = model.training
     model.eval()

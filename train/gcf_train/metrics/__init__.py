@@ -16,13 +16,24 @@ def standard_metrics() -> dict:
             "CVaR-20": CVaR(0.2), "brier-minFDE": BrierMinFDE()}
 
 
-def compute_all(metrics: dict, predictions: np.ndarray, probabilities: np.ndarray,
-                future: np.ndarray) -> dict[str, float]:
-    """Update every metric with one batch and return the results."""
+def update_all(metrics: dict, predictions: np.ndarray, probabilities: np.ndarray,
+               future: np.ndarray) -> None:
+    """Update every metric with one batch of scenes."""
     for metric in metrics.values():
         metric.update(predictions, probabilities, future)
+
+
+def results(metrics: dict) -> dict[str, float]:
+    """Every metric's result over the scenes it was updated with."""
     return {name: metric.compute() for name, metric in metrics.items()}
 
 
+def compute_all(metrics: dict, predictions: np.ndarray, probabilities: np.ndarray,
+                future: np.ndarray) -> dict[str, float]:
+    """Update every metric with one batch and return the results."""
+    update_all(metrics, predictions, probabilities, future)
+    return results(metrics)
+
+
 __all__ = ["BrierMinFDE", "CVaR", "MinADE", "MinFDE", "MissRate", "compute_all",
-           "standard_metrics"]
+           "results", "standard_metrics", "update_all"]

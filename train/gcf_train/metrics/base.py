@@ -1,6 +1,8 @@
 """Shared pieces of the evaluation metrics (numpy; usable on torch or ONNX outputs)."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -10,10 +12,14 @@ def displacement(predictions: np.ndarray, future: np.ndarray) -> np.ndarray:
 
 
 class MeanMetric:
-    """A running mean of per-scene values; subclasses say what the value is."""
+    """A running mean of per-scene values; subclasses say what the value is.
+
+    It keeps the values (8 bytes a scene) and sums them once, correctly rounded, so that the
+    mean does not depend on how the scenes were split into batches.
+    """
 
     def __init__(self) -> None:
-        self.total, self.count = 0.0, 0
+        self.values: list[np.ndarray] = []
 
     def per_scene(self, predictions: np.ndarray, probabilities: np.ndarray,
                   future: np.ndarray) -> np.ndarray:
@@ -22,8 +28,10 @@ class MeanMetric:
     def update(self, predictions: np.ndarray, probabilities: np.ndarray,
                future: np.ndarray) -> None:
         values = self.per_scene(predictions, probabilities, future)
-        self.total += float(values.sum())
-        self.count += int(values.shape[0])
+        self.values.append(values.astype(np.float64).ravel())
 
     def compute(self) -> float:
-        return self.total / self.count if self.count else float("nan")
+        if not self.values:
+            return float("nan")
+        values = np.concatenate(self.values)
+        return math.fsum(values.tolist()) / len(values) if len(values) else float("nan")
