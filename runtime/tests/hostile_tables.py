@@ -58,7 +58,7 @@ def _mutate(rng: random.Random, rows: list[list[str]], kind: str) -> None:
         return
     row = rng.choice(rows)
     if kind == "number":
-        row[rng.choice([0, 2, 3])] = rng.choice(_NUMBERS)
+        row[rng.choice([i for i in (0, 2, 3) if i < len(row)] or [0])] = rng.choice(_NUMBERS)
     elif kind == "id":
         row[1] = rng.choice(_IDS)
     elif kind == "ragged":

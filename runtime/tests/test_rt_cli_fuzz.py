@@ -79,11 +79,14 @@ def test_both_clis_agree_on_hostile_tables(model_path, tmp_path, monkeypatch):
     monkeypatch.setattr(gcf_rt.cli, "Predictor", lambda model=None: load(str(model)))
     runner = CliRunner()
     failures = {}
-    for seed in range(FIRST_SEED, FIRST_SEED + COUNT):
+    for done, seed in enumerate(range(FIRST_SEED, FIRST_SEED + COUNT), start=1):
         case = table(seed)
         problems = _compare(case, tmp_path, Path(model_path), runner)
         if problems:
             failures[seed] = (case.mutations, case.args, problems)
+            print(f"seed {seed} {case.mutations} {case.args}: {'; '.join(problems)}", flush=True)
+        if done % 250 == 0:  # progress of a long run (-s shows it)
+            print(f"{done} tables from seed {FIRST_SEED}, {len(failures)} failing", flush=True)
     assert not failures, "\n".join(f"seed {s} {m} {a}: " + "; ".join(p)
                                    for s, (m, a, p) in list(failures.items())[:20])
     print(f"{COUNT} hostile tables from seed {FIRST_SEED}: both CLIs agree")
