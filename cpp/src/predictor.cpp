@@ -60,12 +60,14 @@ bool all_finite(const float* values, std::size_t n) {
 constexpr double kDistributionSlack = 1e-3;
 
 // Each in [0, 1], summing to at most 1, the first above 0 (renormalising divides by the sum).
+// A plain sum: no allocation, and against a slack of 1e-3 its rounding cannot matter.
 bool is_distribution(const float* p, std::size_t n) {
-    std::vector<double> values(p, p + n);
-    for (const double v : values) {
-        if (v < 0 || v > 1) return false;
+    double total = 0.0;
+    for (std::size_t i = 0; i < n; ++i) {
+        if (!(p[i] >= 0 && p[i] <= 1)) return false;
+        total += p[i];
     }
-    return numpy_sum(values.data(), n) <= 1 + kDistributionSlack && values[0] > 0;
+    return total <= 1 + kDistributionSlack && p[0] > 0;
 }
 
 }  // namespace
