@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from collections import Counter
 from dataclasses import fields
 from pathlib import Path
 
@@ -12,8 +13,9 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from gcf_export.export import export
-from gcf_rt.contract import INPUT_NAMES, KEY_PREFIX, OUTPUT_NAMES, ModelMetadata
+from gcf_export.export import export, validation_scenes
+from gcf_export.fuse import optimized_graph
+from gcf_rt.contract import INPUT_NAMES, KEY_PREFIX, OUTPUT_NAMES, ModelMetadata, model_feed
 from gcf_rt.errors import GcfError
 from gcf_rt.session import read_metadata
 from gcf_train.checkpoint import load_checkpoint
@@ -140,9 +142,10 @@ def test_every_mae_form_exports_within_tolerance(form, tmp_path):
     train(load_config(CONFIGS / "smoke.toml", overrides), tmp_path / "run",
           show_progress=False)
     out = tmp_path / "model.onnx"
-    result = export(load_checkpoint(tmp_path / "run" / "best.pt"), out, top_k=5,
-                    with_attention=True)
+    ckpt = load_checkpoint(tmp_path / "run" / "best.pt")
+    result = export(ckpt, out, top_k=5, with_attention=True)
     assert result.report.ok, result.report.lines()
+    assert_fused(out, ckpt.model)
     session = ort.InferenceSession(str(out))
     names = [o.name for o in session.get_outputs()]
     assert "attn_encoder1_context_attention" in names and not any("context_weight" in n
@@ -156,3 +159,59 @@ def test_every_mae_form_exports_within_tolerance(form, tmp_path):
     k_by_k = outputs["attn_encoder0_context_attention"]
     assert k_by_k.shape == (3, 2, meta.k_modes, meta.k_modes)  # [B, heads, K, K]
     np.testing.assert_allclose(k_by_k.sum(-1), 1.0, atol=1e-5)
+
+
+def constant_weight_matmuls(path: Path) -> list[str]:
+    """MatMuls by a constant in the graph onnxruntime runs: Linears left unfused into a Gemm."""
+    proto = optimized_graph(path)
+    constants = {i.name for i in proto.graph.initializer}
+    return [n.name for n in proto.graph.node if n.op_type in ("MatMul", "FusedMatMul")
+            and any(i in constants for i in n.input)]
+
+
+def assert_fused(path: Path, model: torch.nn.Module) -> None:
+    """Every Linear runs as one (Fused)Gemm and no traced shape arithmetic is left but the one
+    ``Shape`` that reads the batch size."""
+    ops = Counter(n.op_type for n in optimized_graph(path).graph.node)
+    linears = sum(isinstance(m, torch.nn.Linear) for m in model.modules())
+    assert not constant_weight_matmuls(path)
+    assert ops["Gemm"] + ops["FusedGemm"] >= linears, ops
+    assert ops["Shape"] <= 1 and ops["ConstantOfShape"] == 0, ops
+
+
+def test_fused_graph_runs_every_linear_as_one_gemm(exported, smoke_run):
+    path, _ = exported
+    assert_fused(path, load_checkpoint(smoke_run / "best.pt").model)
+    traced = optimized_graph(path)
+    assert {"LayerNormalization", "Softmax", "FusedGemm"} <= {n.op_type for n in traced.graph.node}
+
+
+def test_dynamic_int8_twin_still_quantizes_the_linears(exported):
+    _, result = exported
+    ops = Counter(n.op_type for n in onnx.load(str(result.int8_path)).graph.node)
+    assert ops["MatMulInteger"] > 0 and ops["DynamicQuantizeLinear"] > 0, ops
+
+
+def test_static_int8_is_independent_of_batch_mates(smoke_run, tmp_path):
+    ckpt = load_checkpoint(smoke_run / "best.pt")
+    result = export(ckpt, tmp_path / "model.onnx", top_k=5, quantize="int8-static")
+    assert result.int8_path.name == "model.int8-static.onnx"
+    assert read_metadata(str(result.int8_path)).precision == "int8-static"
+    assert {"QuantizeLinear", "DequantizeLinear"} <= {
+        n.op_type for n in onnx.load(str(result.int8_path)).graph.node}
+    assert np.isfinite(result.int8_accuracy["int8_minFDE"])
+    val, _ = validation_scenes(ckpt, result.metadata.n_max)
+    feed = model_feed(val)
+    batch = {k: np.concatenate([v[:64]] * (1 + 64 // len(v)))[:64] for k, v in feed.items()}
+    session = ort.InferenceSession(str(result.int8_path))
+    together = session.run(None, batch)
+    for row in (0, 37):
+        alone = session.run(None, {k: v[row:row + 1] for k, v in batch.items()})
+        for a, b in zip(alone, together):
+            np.testing.assert_allclose(a[0], b[row], rtol=1e-6, atol=1e-6)
+
+
+def test_unknown_quantize_method_is_refused(smoke_run, tmp_path):
+    result = run_export("--ckpt", str(smoke_run / "best.pt"), "--out", str(tmp_path / "m.onnx"),
+                        "--quantize", "int4")
+    assert result.exit_code == 2 and "use one of int8, int8-static" in result.output

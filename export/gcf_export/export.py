@@ -8,6 +8,7 @@ import numpy as np
 import onnxruntime as ort
 
 from gcf_export import quantize as int8
+from gcf_export.fuse import fuse
 from gcf_export.graph import InferenceGraph
 from gcf_export.verify import VerifyReport, verify
 from gcf_export.writer import (DEFAULT_OPSET, attach_metadata, check_writable, trace_to_onnx,
@@ -18,9 +19,12 @@ from gcf_rt.scene import NormalizedScenes, normalize
 from gcf_train import __version__
 from gcf_train.checkpoint import Checkpoint
 from gcf_train.data.sources import load_split
+from gcf_train.model import GContextFormer
 
-# Validation scenes used by the built-in checks (enough for the statistics, quick to run).
+# Validation scenes used by the built-in checks (enough for the statistics, quick to run), and
+# further ones that calibrate static int8 (disjoint from the first, where the split has them).
 VERIFY_SCENES = 2048
+CALIBRATION_SCENES = 512
 
 
 @dataclass
@@ -43,12 +47,35 @@ def metadata_for(ckpt: Checkpoint, top_k: int, n_max: int, with_attention: bool
         val_metrics={k: float(v) for k, v in ckpt.val_metrics.items()})
 
 
-def validation_scenes(ckpt: Checkpoint, n_max: int) -> NormalizedScenes:
-    """Real validation scenes of the checkpoint's own data, built with the export's N_max."""
+def validation_scenes(ckpt: Checkpoint, n_max: int) -> tuple[NormalizedScenes, NormalizedScenes]:
+    """Real validation scenes of the checkpoint's own data, built with the export's N_max: those
+    that verify the export, and those that calibrate static int8 (the first ones again when the
+    split has no others)."""
     spec = replace(ckpt.spec, n_max=n_max)
     scenes = load_split(ckpt.config.data, spec, "val")
-    pick = np.random.default_rng(0).permutation(len(scenes))[:VERIFY_SCENES]
-    return normalize(scenes.take(np.sort(pick)))
+    order = np.random.default_rng(0).permutation(len(scenes))
+    verify_pick = order[:VERIFY_SCENES]
+    calibration_pick = order[VERIFY_SCENES:VERIFY_SCENES + CALIBRATION_SCENES]
+    if not len(calibration_pick):
+        calibration_pick = verify_pick[:CALIBRATION_SCENES]
+    return (normalize(scenes.take(np.sort(verify_pick))),
+            normalize(scenes.take(np.sort(calibration_pick))))
+
+
+def write_exports(model: GContextFormer, metadata: ModelMetadata, out: Path, opset: int,
+                  quantize: str | None = None,
+                  calibration: NormalizedScenes | None = None) -> Path | None:
+    """The fused fp32 graph at ``out`` and, with ``quantize``, its int8 twin beside it (static
+    int8 needs ``calibration`` scenes); returns the twin's path."""
+    traced = trace_to_onnx(InferenceGraph(model, metadata.top_k, metadata.with_attention), opset)
+    proto = fuse(traced)
+    attach_metadata(proto, metadata)
+    write_model(proto, out)
+    if quantize == int8.DYNAMIC:
+        return int8.quantize_dynamic_twin(fuse(traced, gemm=False), out, metadata)
+    if quantize == int8.STATIC:
+        return int8.quantize_static_twin(out, metadata, calibration)
+    return None
 
 
 def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int | None = None,
@@ -60,19 +87,16 @@ def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int 
     n_max = n_max or ckpt.spec.n_max
     if n_max < (2 if ckpt.spec.target_as_neighbor else 1):
         raise GcfError(f"--n-max {n_max} leaves no neighbour slot")
-    if quantize not in (None, "int8"):
-        raise GcfError(f"--quantize {quantize!r}: only 'int8' is supported")
+    if quantize not in (None, *int8.METHODS):
+        raise GcfError(f"--quantize {quantize!r}: use one of {', '.join(int8.METHODS)}")
     check_writable(out)
     model = ckpt.model.eval()
     model.spec = replace(ckpt.spec, n_max=n_max)  # the padded width the graph is traced with
     metadata = metadata_for(ckpt, top_k, n_max, with_attention)
-    proto = trace_to_onnx(InferenceGraph(model, top_k, with_attention), opset)
-    attach_metadata(proto, metadata)
-    write_model(proto, out)
-    val = validation_scenes(ckpt, n_max)
+    val, calibration = validation_scenes(ckpt, n_max)
+    twin = write_exports(model, metadata, out, opset, quantize, calibration)
     session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     result = ExportResult(out, metadata, verify(model, session, val, n_max, top_k))
-    if quantize == "int8":
-        result.int8_path = int8.quantize(out, metadata)
-        result.int8_accuracy = int8.compare(out, result.int8_path, val)
+    if twin is not None:
+        result.int8_path, result.int8_accuracy = twin, int8.compare(out, twin, val)
     return result

@@ -1,0 +1,287 @@
+"""Rewrites of the traced graph into what onnxruntime runs best, numerically the same model.
+
+The trace computes every reshape and expand target from ``Shape`` of a tensor at run time, and
+exports each Linear on [B, L, d] tokens as a 3-D MatMul plus a separate bias Add, which
+onnxruntime does not fuse. Every dimension but the batch is fixed, so:
+
+- `skip_identities`: a shared weight's second use reads the weight itself;
+- `freeze_shapes`: Reshape/Expand targets become constants (``-1`` or ``1`` for the batch), and
+  the shape arithmetic that computed them is dropped;
+- `linears_to_gemm`: each Linear becomes ``Reshape [B*L, d] -> Gemm -> Reshape [B, L, n]``, one
+  kernel with the bias (and a following ReLU) fused;
+- `cancel_reshapes`: reshapes that meet (a Gemm's output into the next Linear, across a ReLU)
+  merge or vanish, so chained Linears stay 2-D.
+"""
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+from onnx import helper, numpy_helper
+from onnxruntime.tools.symbolic_shape_infer import SymbolicShapeInference
+
+BATCH = "batch"  # the one symbolic axis (writer.trace_to_onnx)
+Shape = tuple[int | str, ...]
+# Elementwise ops of one input that commute with a reshape.
+UNARY = ("Relu", "Tanh", "Sigmoid")
+
+
+def fuse(traced: onnx.ModelProto, gemm: bool = True) -> onnx.ModelProto:
+    """The rewritten copy of a traced graph; ``gemm=False`` keeps Linears as MatMul + Add
+    (onnxruntime's dynamic quantizer handles MatMul only)."""
+    proto = onnx.ModelProto()
+    proto.CopyFrom(traced)
+    shapes = symbolic_shapes(proto)
+    graph = _Graph(proto)
+    skip_identities(graph)
+    freeze_shapes(graph, shapes)
+    if gemm:
+        linears_to_gemm(graph, shapes)
+        cancel_reshapes(graph, shapes)
+    graph.drop_dead()
+    return proto
+
+
+def optimized_graph(path: Path) -> onnx.ModelProto:
+    """The graph onnxruntime runs for a file: after all of its CPU optimisations."""
+    with tempfile.TemporaryDirectory() as tmp:
+        options = ort.SessionOptions()
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        options.optimized_model_filepath = str(Path(tmp) / "optimized.onnx")
+        options.log_severity_level = 3  # the "hardware-specific optimisations" warning
+        ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        return onnx.load(options.optimized_model_filepath)
+
+
+def symbolic_shapes(proto: onnx.ModelProto) -> dict[str, Shape]:
+    """Every tensor's shape, with ``"batch"`` for the batch axis (other symbols mean unknown)."""
+    inferred = SymbolicShapeInference.infer_shapes(proto, auto_merge=False)
+    values = [*inferred.graph.input, *inferred.graph.value_info, *inferred.graph.output]
+    shapes = {i.name: tuple(i.dims) for i in proto.graph.initializer}
+    shapes.update({v.name: tuple(d.dim_param or d.dim_value for d in v.type.tensor_type.shape.dim)
+                   for v in values if v.type.HasField("tensor_type")})
+    return shapes
+
+
+def _batch_only(shape: Shape | None) -> bool:
+    """Fixed but for at most one batch axis: a shape a constant target can describe."""
+    return shape is not None and all(isinstance(d, int) or d == BATCH for d in shape) \
+        and sum(d == BATCH for d in shape) <= 1
+
+
+class _Graph:
+    """The graph's nodes with producer/consumer lookups, edited in place."""
+
+    def __init__(self, proto: onnx.ModelProto) -> None:
+        self.proto, self.graph = proto, proto.graph
+        self.constants = {i.name: numpy_helper.to_array(i) for i in self.graph.initializer}
+
+    def consumers(self, name: str) -> list[onnx.NodeProto]:
+        return [n for n in self.graph.node if name in n.input]
+
+    def producer(self, name: str) -> onnx.NodeProto | None:
+        return next((n for n in self.graph.node if name in n.output), None)
+
+    def is_output(self, name: str) -> bool:
+        return any(o.name == name for o in self.graph.output)
+
+    def constant(self, value: np.ndarray) -> str:
+        """An initializer holding ``value``, one per distinct value (so that onnxruntime's
+        common-subexpression pass sees equal reshapes of one tensor as equal)."""
+        name = f"gcf_shape_{'x'.join(map(str, value.tolist()))}".replace("-", "m")
+        if name not in self.constants:
+            self.graph.initializer.append(numpy_helper.from_array(value, name))
+            self.constants[name] = value
+        return name
+
+    def replace_input(self, old: str, new: str) -> None:
+        for node in self.graph.node:
+            for i, name in enumerate(node.input):
+                if name == old:
+                    node.input[i] = new
+
+    def drop_dead(self) -> None:
+        """Remove nodes whose outputs nothing reads, then unread initializers."""
+        while True:
+            used = {i for n in self.graph.node for i in n.input} | {o.name for o in
+                                                                     self.graph.output}
+            dead = [n for n in self.graph.node if not any(o in used for o in n.output)]
+            if not dead:
+                break
+            for node in dead:
+                self.graph.node.remove(node)
+        used = {i for n in self.graph.node for i in n.input}
+        keep = [i for i in self.graph.initializer if i.name in used]
+        del self.graph.initializer[:]
+        self.graph.initializer.extend(keep)
+
+
+def skip_identities(graph: _Graph) -> None:
+    """Readers of an Identity read its input (the trace adds one for each reuse of a shared
+    weight, which hides the constant from `linears_to_gemm`)."""
+    for node in [n for n in graph.graph.node if n.op_type == "Identity"]:
+        if not graph.is_output(node.output[0]):
+            graph.replace_input(node.output[0], node.input[0])
+            graph.graph.node.remove(node)
+
+
+def freeze_shapes(graph: _Graph, shapes: dict[str, Shape]) -> None:
+    """Computed Reshape/Expand targets -> constants (the batch axis as -1 or 1), or for an Expand
+    that adds the batch axis, the batch size read once from a graph input."""
+    for node in list(graph.graph.node):
+        if node.op_type not in ("Reshape", "Expand") or node.input[1] in graph.constants:
+            continue
+        out, source = shapes.get(node.output[0]), shapes.get(node.input[0])
+        if not _batch_only(out) or source is None:
+            continue
+        if node.op_type == "Reshape":
+            node.input[1] = graph.constant(np.asarray([-1 if d == BATCH else d for d in out],
+                                                      np.int64))
+            continue
+        aligned = (None,) * (len(out) - len(source)) + source
+        if all(d != BATCH or a == BATCH for d, a in zip(out, aligned)):
+            # Expand broadcasts: a batch axis the input already has stays as 1.
+            node.input[1] = graph.constant(np.asarray([1 if d == BATCH else d for d in out],
+                                                      np.int64))
+        else:
+            node.input[1] = _batch_target(graph, shapes, out)
+
+
+def _batch_target(graph: _Graph, shapes: dict[str, Shape], out: Shape) -> str:
+    """``out`` as a run-time 1-D shape: its fixed dims around the batch size of a graph input."""
+    source = next(i.name for i in graph.graph.input if shapes.get(i.name, ())[:1] == (BATCH,))
+    batch = f"{source}/gcf_batch"
+    if graph.producer(batch) is None:
+        graph.graph.node.insert(0, helper.make_node("Shape", [source], [batch], start=0, end=1,
+                                                    name=batch))
+    axis = out.index(BATCH)
+    pieces = [graph.constant(np.asarray(out[:axis], np.int64))] if axis else []
+    pieces.append(batch)
+    if axis + 1 < len(out):
+        pieces.append(graph.constant(np.asarray(out[axis + 1:], np.int64)))
+    target = f"{batch}/target_{'x'.join(map(str, out))}"
+    at = next(i for i, n in enumerate(graph.graph.node) if n.output[0] == batch) + 1
+    graph.graph.node.insert(at, helper.make_node("Concat", pieces, [target], axis=0,
+                                                 name=target))
+    return target
+
+
+def _linear(graph: _Graph, matmul: onnx.NodeProto) -> tuple[onnx.NodeProto, str] | None:
+    """The bias Add of a MatMul by a constant 2-D weight, and the bias name, if it is a Linear."""
+    weight = graph.constants.get(matmul.input[1])
+    users = graph.consumers(matmul.output[0])
+    if weight is None or weight.ndim != 2 or len(users) != 1 or users[0].op_type != "Add" \
+            or graph.is_output(matmul.output[0]):
+        return None
+    add = users[0]
+    bias = next((i for i in add.input if i != matmul.output[0]), None)
+    value = graph.constants.get(bias)
+    if value is None or value.shape != (weight.shape[1],):
+        return None
+    return add, bias
+
+
+def linears_to_gemm(graph: _Graph, shapes: dict[str, Shape]) -> None:
+    """MatMul [B, L, d] x [d, n] + bias -> Reshape [B*L, d], Gemm, Reshape [B, L, n]."""
+    for matmul in [n for n in graph.graph.node if n.op_type == "MatMul"]:
+        found = _linear(graph, matmul)
+        tokens = shapes.get(matmul.input[0])
+        if found is None or not _batch_only(tokens) or len(tokens) < 3:
+            continue
+        add, bias = found
+        result = shapes.get(add.output[0])
+        if not _batch_only(result) or len(result) != len(tokens):
+            continue
+        stem = matmul.name.rsplit("/", 1)[0]
+        d, n = graph.constants[matmul.input[1]].shape
+        flat, gemm_out = f"{stem}/tokens_2d", f"{stem}/Gemm_output_0"
+        nodes = [
+            helper.make_node("Reshape", [matmul.input[0], graph.constant(np.asarray(
+                [-1, d], np.int64))], [flat], name=f"{stem}/Flatten_tokens"),
+            helper.make_node("Gemm", [flat, matmul.input[1], bias], [gemm_out],
+                             name=f"{stem}/Gemm"),
+            helper.make_node("Reshape", [gemm_out, graph.constant(np.asarray(
+                [-1 if x == BATCH else x for x in result], np.int64))], [add.output[0]],
+                name=f"{stem}/Unflatten_tokens"),
+        ]
+        shapes[flat] = (_flat_rows(tokens), d)
+        shapes[gemm_out] = (_flat_rows(tokens), n)
+        at = list(graph.graph.node).index(matmul)
+        graph.graph.node.remove(matmul)
+        graph.graph.node.remove(add)
+        for offset, node in enumerate(nodes):
+            graph.graph.node.insert(at + offset, node)
+
+
+def _flat_rows(shape: Shape) -> int | str:
+    """Rows of a shape flattened to 2-D: a number, or a symbol for batch-scaled rows."""
+    rows = int(np.prod([d for d in shape[:-1] if isinstance(d, int)]))
+    return rows if BATCH not in shape[:-1] else f"{rows}*{BATCH}"
+
+
+def _single_reader(graph: _Graph, name: str) -> onnx.NodeProto | None:
+    users = graph.consumers(name)
+    return users[0] if len(users) == 1 and not graph.is_output(name) else None
+
+
+def cancel_reshapes(graph: _Graph, shapes: dict[str, Shape]) -> None:
+    """Move reshapes below unary ops, merge reshape chains, drop reshapes to the same shape."""
+    changed = True
+    while changed:
+        changed = False
+        for node in [n for n in graph.graph.node if n.op_type == "Reshape"]:
+            if node not in graph.graph.node:
+                continue
+            changed |= _sink(graph, node, shapes) or _merge(graph, node) or \
+                _drop_identity(graph, node, shapes)
+
+
+def _sink(graph: _Graph, reshape: onnx.NodeProto, shapes: dict[str, Shape]) -> bool:
+    """Reshape -> Relu  =>  Relu -> Reshape (so that a Gemm's ReLU follows it directly)."""
+    user = _single_reader(graph, reshape.output[0])
+    if user is None or user.op_type not in UNARY:
+        return False
+    source, reshaped, activated = reshape.input[0], reshape.output[0], user.output[0]
+    user.input[0], user.output[0] = source, reshaped
+    reshape.input[0], reshape.output[0] = reshaped, activated
+    shapes[reshaped] = shapes.get(source)
+    nodes = list(graph.graph.node)
+    graph.graph.node.remove(reshape)
+    graph.graph.node.insert(nodes.index(user), reshape)
+    return True
+
+
+def _merge(graph: _Graph, reshape: onnx.NodeProto) -> bool:
+    """Reshape(Reshape(x)) => Reshape(x) when the inner one has no other reader."""
+    inner = graph.producer(reshape.input[0])
+    if inner is None or inner.op_type != "Reshape" or \
+            _single_reader(graph, inner.output[0]) is not reshape:
+        return False
+    reshape.input[0] = inner.input[0]
+    graph.graph.node.remove(inner)
+    return True
+
+
+def _drop_identity(graph: _Graph, reshape: onnx.NodeProto, shapes: dict[str, Shape]) -> bool:
+    """A reshape whose input already has its target shape does nothing."""
+    source = shapes.get(reshape.input[0])
+    target = graph.constants.get(reshape.input[1])
+    if source is None or target is None or graph.is_output(reshape.output[0]) or \
+            not _same_shape(source, target):
+        return False
+    graph.replace_input(reshape.output[0], reshape.input[0])
+    graph.graph.node.remove(reshape)
+    return True
+
+
+def _same_shape(source: Shape, target: Iterable[int]) -> bool:
+    """Whether a constant reshape target (``-1`` for the one symbolic axis) keeps ``source``."""
+    target = list(target)
+    if len(target) != len(source):
+        return False
+    return all(t == s if isinstance(s, int) else t == -1 for s, t in zip(source, target)) and \
+        sum(not isinstance(s, int) for s in source) <= 1
