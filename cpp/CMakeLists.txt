@@ -9,7 +9,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 string(COMPARE EQUAL "${CMAKE_SOURCE_DIR}" "${PROJECT_SOURCE_DIR}" GCF_TOP_LEVEL)
-option(GCF_BUILD_TOOLS "Build gcf_predict and gcf_bench" ${GCF_TOP_LEVEL})
+option(GCF_BUILD_TOOLS "Build gcf_predict, gcf_bench and gcf_arena_rss" ${GCF_TOP_LEVEL})
 option(GCF_BUILD_TESTS "Build the tests (ctest)" ${GCF_TOP_LEVEL})
 option(GCF_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
@@ -42,6 +42,7 @@ target_compile_options(gcf PRIVATE -Wall -Wextra -Wpedantic
 
 if(GCF_BUILD_TOOLS)
   add_subdirectory(tools)
+  add_subdirectory(bench)
 endif()
 if(GCF_BUILD_TESTS)
   enable_testing()

@@ -33,6 +33,7 @@ Ort::SessionOptions session_options(const Options& options) {
     const char* spin = options.allow_spinning ? "1" : "0";
     opts.AddConfigEntry("session.intra_op.allow_spinning", spin);
     opts.AddConfigEntry("session.inter_op.allow_spinning", spin);
+    if (options.arena == Arena::off) opts.DisableCpuMemArena();
     return opts;
 }
 
@@ -173,7 +174,7 @@ std::vector<std::int64_t> require_tensor(const IoMap& io, const char* kind, cons
 }  // namespace
 
 ModelSession::ModelSession(const std::string& model_path, const Options& options)
-    : path(model_path), env(nullptr) {
+    : path(model_path), env(nullptr), shrink_arena(options.arena == Arena::shrink) {
     std::error_code ec;
     if (!std::filesystem::is_regular_file(path, ec)) throw Error("no such model file", path);
     require_ort_api();

@@ -20,6 +20,7 @@ struct ModelSession {
     SceneSpec spec;
     int output_modes = 0;  // modes the model returns (>= metadata.top_k)
     int batch_limit = 0;   // scenes per Run: Options::max_batch, or 1 for a fixed-batch export
+    bool shrink_arena = false;  // Options::arena == Arena::shrink: every Run says so
 };
 
 // Contract names: the model's I/O as gcf_export writes them.

@@ -4,6 +4,12 @@
 
 namespace gcf::detail {
 
+Workspace::Workspace(ModelSession& model) : model_(model) {
+    if (model.shrink_arena) {
+        run_options.AddConfigEntry("memory.enable_memory_arena_shrinkage", "cpu:0");
+    }
+}
+
 void Workspace::reserve(std::size_t batch) {
     if (batch <= capacity_) return;
     const SceneSpec& spec = model_.spec;

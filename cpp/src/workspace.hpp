@@ -16,7 +16,7 @@ namespace gcf::detail {
 
 class Workspace {
 public:
-    explicit Workspace(ModelSession& model) : model_(model) {}
+    explicit Workspace(ModelSession& model);
 
     // Buffers for `batch` scenes; grows only, and growing drops the bindings over old buffers.
     void reserve(std::size_t batch);

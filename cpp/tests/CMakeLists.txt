@@ -17,7 +17,7 @@ set(sample_arg "")
 if(EXISTS "${GCF_SAMPLE_CSV}")
   set(sample_arg "${GCF_SAMPLE_CSV}")
 endif()
-foreach(name contract_test predictor_test threads_test online_test)
+foreach(name contract_test predictor_test threads_test online_test arena_test)
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE gcf_test_main gcf::gcf)
   target_compile_options(${name} PRIVATE -Wall -Wextra)
@@ -26,10 +26,11 @@ add_test(NAME contract COMMAND contract_test)
 add_test(NAME predictor COMMAND predictor_test "${GCF_MODEL}")
 add_test(NAME threads COMMAND threads_test "${GCF_MODEL}")
 add_test(NAME online COMMAND online_test "${GCF_MODEL}" ${sample_arg})
+add_test(NAME arena COMMAND arena_test "${GCF_MODEL}")
 add_test(NAME cli_errors COMMAND "${CMAKE_COMMAND}" -DGCF_PREDICT=$<TARGET_FILE:gcf_predict>
          -DMODEL=${GCF_MODEL} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/cli_errors
          -P "${CMAKE_CURRENT_SOURCE_DIR}/cli_errors.cmake")
-set_tests_properties(contract predictor threads online cli_errors PROPERTIES LABELS library)
+set_tests_properties(contract predictor threads online arena cli_errors PROPERTIES LABELS library)
 
 # Counts heap allocations by replacing operator new, so only without the sanitizers.
 if(NOT GCF_SANITIZE)

@@ -20,11 +20,17 @@
 
 namespace gcf {
 
+// ONNX Runtime's CPU memory arena for the model's intermediate tensors: `on` keeps it at its
+// peak (memory grows with the largest batch run), `off` allocates each tensor from the heap,
+// `shrink` keeps the arena but returns its unused memory after every Run.
+enum class Arena { on, off, shrink };
+
 struct Options {
     int intra_threads = 1;        // threads inside one Run; 1 suits callers that parallelise
     int inter_threads = 1;        // threads across independent graph nodes
     bool allow_spinning = false;  // spinning ORT worker threads trade CPU for latency
     int max_batch = 256;          // larger batches are run in chunks of this many scenes
+    Arena arena = Arena::on;
 };
 
 // One scene, as views into the caller's memory (nothing is copied or kept). Candidates at equal

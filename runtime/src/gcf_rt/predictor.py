@@ -15,7 +15,7 @@ from gcf_rt.explain import Explanation, explain
 from gcf_rt.finite import quiet_overflow, require_finite
 from gcf_rt.results import Prediction, TensorInfo, TrackPrediction
 from gcf_rt.scene import Scenes, build_scenes, empty_scenes, normalize
-from gcf_rt.session import DEFAULT_PROVIDERS, open_model
+from gcf_rt.session import DEFAULT_ARENA, DEFAULT_PROVIDERS, Arena, open_model, run_options
 from gcf_rt.track_pipeline import short_history_agents, step_blocks
 from gcf_rt.tracks import TrackTable, grid_step, resample
 
@@ -32,17 +32,18 @@ class Predictor:
 
     def __init__(self, model: str | Path | None = None, threads: int | None = None, *,
                  providers: Sequence[str] = DEFAULT_PROVIDERS,
-                 max_batch: int = DEFAULT_MAX_BATCH) -> None:
+                 max_batch: int = DEFAULT_MAX_BATCH, arena: Arena | str = DEFAULT_ARENA) -> None:
         if max_batch < 1:
             raise GcfError(f"max_batch must be at least 1, got {max_batch}")
         self.max_batch = max_batch
+        self._run_options = run_options(arena)
         if model is None:
             with resources.as_file(resources.files("gcf_rt") / "models" / SHIPPED_MODEL) as path:
                 self.model_path = str(path)
-                self.metadata, self._session = open_model(path, threads, providers)
+                self.metadata, self._session = open_model(path, threads, providers, arena)
         else:
             self.model_path = str(model)
-            self.metadata, self._session = open_model(Path(model), threads, providers)
+            self.metadata, self._session = open_model(Path(model), threads, providers, arena)
 
     @property
     def inputs(self) -> tuple[TensorInfo, ...]:
@@ -177,7 +178,7 @@ class Predictor:
         for name in (TARGET_OBS, NEIGHBOR_OBS):
             require_finite(feed[name], f"{name} in the target frame (float32)", scenes, dt)
         trajectories, probabilities, modes, *maps = self._session.run(
-            [*OUTPUT_NAMES, *extra], feed)
+            [*OUTPUT_NAMES, *extra], feed, self._run_options)
         if trajectories.shape[1] < k:
             raise GcfError(f"model returned {trajectories.shape[1]} modes, metadata promises "
                            f"{self.metadata.top_k}", path=self.model_path)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from enum import Enum
 from pathlib import Path
 
 import onnxruntime as ort
@@ -18,11 +19,37 @@ EXECUTION_MODE = ort.ExecutionMode.ORT_SEQUENTIAL
 DEFAULT_PROVIDERS = ("CPUExecutionProvider",)
 
 
-def session_options(threads: int | None = None) -> ort.SessionOptions:
+class Arena(str, Enum):
+    """onnxruntime's CPU memory arena for the model's intermediate tensors.
+
+    ``on`` keeps the arena at its peak (fastest; memory grows with the largest batch run),
+    ``off`` allocates each tensor from the heap, ``shrink`` keeps the arena but returns its
+    unused memory after every run.
+    """
+
+    ON = "on"
+    OFF = "off"
+    SHRINK = "shrink"
+
+    @classmethod
+    def parse(cls, value: Arena | str) -> Arena:
+        try:
+            return cls(value)
+        except ValueError:
+            raise GcfError(f"arena must be one of {', '.join(a.value for a in cls)}, got "
+                           f"{value!r}") from None
+
+
+DEFAULT_ARENA = Arena.ON
+
+
+def session_options(threads: int | None = None,
+                    arena: Arena | str = DEFAULT_ARENA) -> ort.SessionOptions:
     """The options every `Predictor` session is built with; ``threads`` sets intra-op threads."""
     options = ort.SessionOptions()
     options.graph_optimization_level = GRAPH_OPTIMIZATION
     options.execution_mode = EXECUTION_MODE
+    options.enable_cpu_mem_arena = Arena.parse(arena) is not Arena.OFF
     if threads is not None:
         if threads < 1:
             raise GcfError(f"threads must be at least 1, got {threads}")
@@ -30,15 +57,23 @@ def session_options(threads: int | None = None) -> ort.SessionOptions:
     return options
 
 
+def run_options(arena: Arena | str = DEFAULT_ARENA) -> ort.RunOptions:
+    """The options of every run: with ``shrink``, the arena returns unused memory afterwards."""
+    options = ort.RunOptions()
+    if Arena.parse(arena) is Arena.SHRINK:
+        options.add_run_config_entry("memory.enable_memory_arena_shrinkage", "cpu:0")
+    return options
+
+
 def open_model(path: Path, threads: int | None = None,
-               providers: Sequence[str] = DEFAULT_PROVIDERS
+               providers: Sequence[str] = DEFAULT_PROVIDERS, arena: Arena | str = DEFAULT_ARENA
                ) -> tuple[ModelMetadata, ort.InferenceSession]:
     """One session over the file, then its metadata and I/O checked against the contract."""
     if not path.is_file():
         raise GcfError("no such model file", path=str(path))
     available = ort.get_available_providers()
     usable = [p for p in providers if p in available]
-    session = _load(path, session_options(threads), usable or list(DEFAULT_PROVIDERS))
+    session = _load(path, session_options(threads, arena), usable or list(DEFAULT_PROVIDERS))
     metadata = ModelMetadata.from_props(session.get_modelmeta().custom_metadata_map, str(path))
     fallen = [p for p in providers if p not in session.get_providers()]
     if fallen:
