@@ -182,8 +182,8 @@ def assert_fused(path: Path, model: torch.nn.Module) -> None:
 def test_fused_graph_runs_every_linear_as_one_gemm(exported, smoke_run):
     path, _ = exported
     assert_fused(path, load_checkpoint(smoke_run / "best.pt").model)
-    traced = optimized_graph(path)
-    assert {"LayerNormalization", "Softmax", "FusedGemm"} <= {n.op_type for n in traced.graph.node}
+    ops = {n.op_type for n in optimized_graph(path).graph.node}
+    assert {"SkipLayerNormalization", "Softmax", "FusedGemm"} <= ops  # residual+LN, Gemm+ReLU
 
 
 def test_dynamic_int8_twin_still_quantizes_the_linears(exported):

@@ -27,7 +27,7 @@ struct ModelMetadata {
     std::string package_version;
     std::string checkpoint_sha256;
     bool with_attention = false;
-    std::string precision;         // "fp32" or "int8" (onnxruntime dynamic quantization)
+    std::string precision;         // "fp32", "int8" (dynamic) or "int8-static" (QDQ)
     std::string val_metrics_json;  // an object this runtime carries but does not interpret
     std::string convention;
     int convention_version = 0;

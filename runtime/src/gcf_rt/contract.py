@@ -123,7 +123,7 @@ class ModelMetadata:
     package_version: str
     checkpoint_sha256: str
     with_attention: bool = False
-    precision: str = "fp32"  # "fp32" or "int8" (onnxruntime dynamic quantization)
+    precision: str = "fp32"  # "fp32", "int8" (dynamic quantization) or "int8-static" (QDQ)
     val_metrics: dict[str, float] = field(default_factory=dict)
     convention: str = CONVENTION
     convention_version: int = CONVENTION_VERSION
