@@ -1,5 +1,6 @@
 """Latency on 2 pinned cores: torch eager, raw onnxruntime, gcf_rt end to end, C++ end to end,
-int8, against the FLOP bound. One run measures everything, so that ratios compare like with like.
+dynamic and static int8, the arena settings, against the FLOP bound. One run measures
+everything, so that ratios compare like with like.
 
     python bench/latency.py            # writes bench/results/latency-<date>.json and prints tables
     python bench/latency.py --quick    # fewer iterations (smoke check, not for quoting)
@@ -7,6 +8,7 @@ int8, against the FLOP bound. One run measures everything, so that ratios compar
 Models: the shipped GCF export (models/gcf_synth.pt -> runtime/.../gcf_synth.onnx) and a Base
 model of the same size exported the same way. The Base weights are untrained (the shipped
 modes, random init): latency does not depend on weight values, and this saves a training run.
+Static int8 twins are calibrated here (on the checkpoint's validation scenes), never shipped.
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import json
 import os
 import platform
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -31,6 +34,7 @@ from torch.utils.flop_counter import FlopCounterMode
 from gcf_rt.contract import model_feed
 from gcf_rt.predictor import Predictor
 from gcf_rt.scene import normalize
+from gcf_rt.session import Arena
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scenes import synthetic_world_scenes  # noqa: E402
@@ -39,7 +43,10 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 CHECKPOINT = ROOT / "models" / "gcf_synth.pt"
 CPP_BENCH = ROOT / "cpp" / "build" / "tools" / "gcf_bench"
+CPP_ARENA_RSS = ROOT / "cpp" / "build" / "bench" / "gcf_arena_rss"
 BATCHES = (1, 16, 64, 256)
+PRECISIONS = ("fp32", "int8", "int8-static")
+RSS_BATCHES = (1, 64, 256)
 THREADS = (1, 2)
 CORES = {0, 1}
 
@@ -187,30 +194,58 @@ def profile_ops(path: Path, feeds: dict, threads: int) -> list[dict]:
             sorted(totals.items(), key=lambda kv: -kv[1])[:8]]
 
 
-def runtime_rss(path: Path, batch: int) -> float:
-    """Peak RSS (MiB) of a fresh process that only imports gcf_rt and predicts one batch.
+def runtime_rss(path: Path, batch: int, arena: Arena) -> dict[str, float]:
+    """Peak RSS and RSS between calls (MiB) of a fresh process that only imports gcf_rt and
+    predicts one batch five times with the given arena.
 
     VmHWM, not ru_maxrss: a forked child inherits the parent's ru_maxrss high-water mark."""
     code = ("import sys\n"
             "sys.path.insert(0, sys.argv[3])\n"
             "from scenes import synthetic_world_scenes\n"
             "from gcf_rt.predictor import Predictor\n"
-            "p = Predictor(sys.argv[1], threads=2)\n"
+            "p = Predictor(sys.argv[1], threads=2, arena=sys.argv[4])\n"
             "t, c = synthetic_world_scenes(int(sys.argv[2]), p.metadata.t_obs, 24)\n"
-            "p.predict(t, c)\n"
+            "for _ in range(5):\n"
+            "    p.predict(t, c)\n"
             "assert 'torch' not in sys.modules\n"
-            "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
-            "print(int(hwm.split()[1]) / 1024)\n")
+            "mb = {l.split(':')[0]: int(l.split()[1]) / 1024 for l in open('/proc/self/status')\n"
+            "      if l.startswith(('VmHWM', 'VmRSS'))}\n"
+            "print(mb['VmHWM'], mb['VmRSS'])\n")
     out = subprocess.run([sys.executable, "-c", code, str(path), str(batch),
-                          str(ROOT / "bench")], capture_output=True, text=True, check=True)
-    return float(out.stdout.strip())
+                          str(ROOT / "bench"), arena.value], capture_output=True, text=True,
+                         check=True)
+    peak, after = map(float, out.stdout.split())
+    return {"peak_rss_mb": peak, "rss_after_mb": after}
+
+
+def cpp_rss(path: Path, batch: int, arena: Arena) -> dict[str, float] | None:
+    """The same for `gcf::Predictor` (gcf_arena_rss, one intra-op thread); None when unbuilt."""
+    if not CPP_ARENA_RSS.is_file():
+        return None
+    out = subprocess.run([str(CPP_ARENA_RSS), "--model", str(path), "--batch", str(batch),
+                          "--arena", arena.value, "--runs", "5"], capture_output=True, text=True,
+                         check=True)
+    return json.loads(out.stdout)
+
+
+def arena_rss(path: Path) -> list[dict]:
+    """Memory per arena setting, batch size and runtime."""
+    rows = []
+    for arena in Arena:
+        for batch in RSS_BATCHES:
+            for runtime, measure in (("gcf_rt", runtime_rss), ("cpp", cpp_rss)):
+                mb = measure(path, batch, arena)
+                if mb is not None:
+                    rows.append({"runtime": runtime, "arena": arena.value, "batch": batch, **mb})
+    return rows
 
 
 def build_models(tmp: Path) -> dict[str, dict]:
-    """The shipped GCF export and a same-size Base export, each with its int8 twin."""
-    from gcf_export.graph import InferenceGraph
-    from gcf_export.quantize import quantize
-    from gcf_export.writer import DEFAULT_OPSET, attach_metadata, trace_to_onnx, write_model
+    """The shipped GCF export and a same-size Base export, each with its dynamic int8 twin and
+    a static int8 twin calibrated on the shipped checkpoint's validation scenes."""
+    from gcf_export.export import validation_scenes, write_exports
+    from gcf_export.quantize import quantize_static_twin
+    from gcf_export.writer import DEFAULT_OPSET
     from gcf_rt.session import read_metadata
     from gcf_train.checkpoint import load_checkpoint
     from gcf_train.model import GContextFormer
@@ -218,17 +253,21 @@ def build_models(tmp: Path) -> dict[str, dict]:
     ckpt = load_checkpoint(CHECKPOINT)
     shipped = ROOT / "runtime" / "src" / "gcf_rt" / "models" / "gcf_synth.onnx"
     meta = read_metadata(str(shipped))
+    _, calibration = validation_scenes(ckpt, meta.n_max)
+    gcf_copy = tmp / "gcf.onnx"  # the static twin is written beside its fp32 file
+    shutil.copyfile(shipped, gcf_copy)
     torch.manual_seed(0)
     base_cfg = replace(ckpt.config.model, encoder="standard", decoder="standard")
     base = GContextFormer(base_cfg, ckpt.spec, ckpt.model.modes.clone()).eval()
     base_path = tmp / "base.onnx"
     base_meta = replace(meta, variant="base", checkpoint_sha256="untrained-latency-twin")
-    proto = trace_to_onnx(InferenceGraph(base, meta.top_k, False), DEFAULT_OPSET)
-    attach_metadata(proto, base_meta)
-    write_model(proto, base_path)
+    base_int8 = write_exports(base, base_meta, base_path, DEFAULT_OPSET, "int8")
     return {"gcf": {"torch": ckpt.model.eval(), "fp32": shipped,
-                    "int8": shipped.with_name("gcf_synth.int8.onnx"), "meta": meta},
-            "base": {"torch": base, "fp32": base_path, "int8": quantize(base_path, base_meta),
+                    "int8": shipped.with_name("gcf_synth.int8.onnx"),
+                    "int8-static": quantize_static_twin(gcf_copy, meta, calibration),
+                    "meta": meta},
+            "base": {"torch": base, "fp32": base_path, "int8": base_int8,
+                     "int8-static": quantize_static_twin(base_path, base_meta, calibration),
                      "meta": base_meta}}
 
 
@@ -236,8 +275,11 @@ def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None
     meta = m["meta"]
     for threads in THREADS:
         torch.set_num_threads(threads)
-        predictors = {p: Predictor(m[p], threads=threads) for p in ("fp32", "int8")}
-        sessions = {p: ort_session(m[p], threads) for p in ("fp32", "int8")}
+        predictors = {p: Predictor(m[p], threads=threads) for p in PRECISIONS}
+        sessions = {p: ort_session(m[p], threads) for p in PRECISIONS}
+        # The arena settings other than the default, on the fp32 model end to end.
+        arenas = {a: Predictor(m["fp32"], threads=threads, arena=a) for a in Arena
+                  if a is not Arena.ON}
         for batch in BATCHES:
             targets, candidates = synthetic_world_scenes(batch, meta.t_obs, 24, seed=batch)
             norm = normalize(predictors["fp32"].scenes_from_arrays(targets, candidates))
@@ -257,7 +299,11 @@ def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None
                 record("torch eager", time_calls(lambda: m["torch"].predict(*tensors,
                                                                             meta.top_k),
                                                  budget_s, min_iters))
-            for precision in ("fp32", "int8"):
+            for arena, predictor in arenas.items():
+                record(f"gcf_rt e2e fp32 arena={arena.value}",
+                       time_calls(lambda: predictor.predict(targets, candidates), budget_s,
+                                  min_iters))
+            for precision in PRECISIONS:
                 session, predictor = sessions[precision], predictors[precision]
                 record(f"ort run {precision}", time_calls(lambda: session.run(None, feeds),
                                                           budget_s, min_iters))
@@ -283,6 +329,7 @@ def ratios(rows: list[dict], flops: dict[str, float], gemm: dict) -> list[dict]:
                "ort_vs_eager": key("torch eager") / value,
                "python_overhead": key("gcf_rt e2e fp32") / value - 1.0,
                "int8_speedup": value / key("ort run int8"),
+               "int8_static_speedup": value / key("ort run int8-static"),
                "flop_bound_ms": bound_ms, "ort_over_bound": value / bound_ms}
         if key("cpp e2e fp32") is not None:
             row["cpp_overhead_vs_python_run"] = key("cpp e2e fp32") / value - 1.0
@@ -326,9 +373,9 @@ def main() -> None:
         result["settings_sweep"] = settings_sweep(gcf["fp32"], feeds_by_batch,
                                                   0.2 if args.quick else 0.6)
         result["profile_batch64_2threads"] = profile_ops(gcf["fp32"], feeds_by_batch[64], 2)
-        result["peak_rss_mib"] = {"gcf_rt_batch64": runtime_rss(gcf["fp32"], 64),
-                                  "bench_process": resource.getrusage(
-                                      resource.RUSAGE_SELF).ru_maxrss / 1024}
+        result["arena_rss_mib"] = arena_rss(gcf["fp32"])
+        result["peak_rss_mib"] = {"bench_process": resource.getrusage(
+            resource.RUSAGE_SELF).ru_maxrss / 1024}
         model_cfg = gcf["torch"].config
     result["gemm"] = gemm_rates(model_cfg.d_model, model_cfg.k_modes, model_cfg.ffn_mult)
     result["flops_per_scene"] = flops
@@ -347,11 +394,17 @@ def print_summary(result: dict) -> None:
     for threads, g in result["gemm"].items():
         print(f"numpy GEMM, {threads} thread(s): {g['effective_gflops']:.0f} GFLOP/s "
               f"({g['blas'][0]['architecture'] if g['blas'] else '?'})")
-    print("\nmodel thr batch  ort/eager  py-overhead  int8-speedup  ort/bound  cpp/bound")
+    print("\nmodel thr batch  ort/eager  py-overhead  int8-speedup  static-int8  ort/bound  "
+          "cpp/bound")
     for r in result["ratios"]:
         print(f"{r['model']:5s} {r['threads']:3d} {r['batch']:5d} {r['ort_vs_eager']:9.2f}x "
-              f"{r['python_overhead']:+11.1%} {r['int8_speedup']:12.2f}x {r['ort_over_bound']:9.2f}x"
+              f"{r['python_overhead']:+11.1%} {r['int8_speedup']:12.2f}x "
+              f"{r['int8_static_speedup']:11.2f}x {r['ort_over_bound']:9.2f}x"
               f" {r.get('cpp_over_bound', float('nan')):9.2f}x")
+    print("\narena   batch  runtime  peak RSS MB  RSS between calls MB")
+    for r in result["arena_rss_mib"]:
+        print(f"{r['arena']:7s} {r['batch']:5d}  {r['runtime']:7s} {r['peak_rss_mb']:11.1f} "
+              f"{r['rss_after_mb']:21.1f}")
     best = min((r for r in result["settings_sweep"] if r["batch"] == 1),
                key=lambda r: r["p50_ms"])
     print(f"\nbest ORT settings at batch 1: {best}")

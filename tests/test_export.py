@@ -183,7 +183,7 @@ def test_fused_graph_runs_every_linear_as_one_gemm(exported, smoke_run):
     path, _ = exported
     assert_fused(path, load_checkpoint(smoke_run / "best.pt").model)
     ops = {n.op_type for n in optimized_graph(path).graph.node}
-    assert {"SkipLayerNormalization", "Softmax", "FusedGemm"} <= ops  # residual+LN, Gemm+ReLU
+    assert {"LayerNormalization", "Softmax", "FusedGemm"} <= ops  # FusedGemm: Gemm + ReLU
 
 
 def test_dynamic_int8_twin_still_quantizes_the_linears(exported):

@@ -10,9 +10,7 @@ onnxruntime does not fuse. Every dimension but the batch is fixed, so:
 - `linears_to_gemm`: each Linear becomes ``Reshape [B*L, d] -> Gemm -> Reshape [B, L, n]``, one
   kernel with the bias (and a following ReLU) fused;
 - `cancel_reshapes`: reshapes that meet (a Gemm's output into the next Linear, across a ReLU)
-  merge or vanish, so chained Linears stay 2-D;
-- the result carries every tensor's symbolic shape, which lets onnxruntime fuse each residual
-  Add + LayerNorm into one SkipLayerNormalization.
+  merge or vanish, so chained Linears stay 2-D.
 """
 from __future__ import annotations
 
@@ -45,10 +43,7 @@ def fuse(traced: onnx.ModelProto, gemm: bool = True) -> onnx.ModelProto:
         linears_to_gemm(graph, shapes)
         cancel_reshapes(graph, shapes)
     graph.drop_dead()
-    # Symbolic shapes of every tensor in the file: onnxruntime fuses residual Add + LayerNorm
-    # into SkipLayerNormalization only where both Add inputs are known to share the batch axis.
-    del proto.graph.value_info[:]
-    return SymbolicShapeInference.infer_shapes(proto, auto_merge=False)
+    return proto
 
 
 def optimized_graph(path: Path) -> onnx.ModelProto:
