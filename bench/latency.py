@@ -292,7 +292,7 @@ def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None
                     return
                 rows.append({"model": name, "path": path, "threads": threads, "batch": batch,
                              **stats, "p50_ms_per_scene": stats["p50_ms"] / batch})
-                print(f"{name:5s} t={threads} B={batch:<4d} {path:22s} p50 {stats['p50_ms']:8.3f}"
+                print(f"{name:5s} t={threads} B={batch:<4d} {path:30s} p50 {stats['p50_ms']:8.3f}"
                       f" ms  p99 {stats['p99_ms']:8.3f} ms", flush=True)
 
             with torch.inference_mode():
