@@ -19,8 +19,10 @@ def export_command(ckpt: Path = typer.Option(..., help="Checkpoint to export (be
                    opset: int = typer.Option(DEFAULT_OPSET, help="ONNX opset."),
                    with_attention: bool = typer.Option(False, help="Also output the attention "
                                                        "maps that `gcf-rt explain` draws."),
-                   quantize: Optional[str] = typer.Option(None, help="'int8': also write an "
-                                                          "int8 twin beside the fp32 file.")
+                   quantize: Optional[str] = typer.Option(None, help="Also write an int8 "
+                                                          "twin beside the fp32 file: 'int8' "
+                                                          "(dynamic) or 'int8-static' (QDQ, "
+                                                          "calibrated on validation scenes).")
                    ) -> None:
     """Trace a checkpoint to ONNX, embed its metadata and verify it against torch."""
     from gcf_export.export import export
