@@ -27,7 +27,11 @@ RUNS = Path("runs") / "forms"  # relative to ROOT, so that records hold no machi
 # every 3rd training window (they overlap heavily) so that a run costs about what univ's does.
 BUDGET = {"synth": ["train.epochs=6"], "univ": ["train.epochs=8"],
           "zara2": ["train.epochs=8", "data.train_stride=3"]}
-RECIPE = ["train.lr_schedule=cosine", "train.warmup_epochs=1"]
+# The recipe of the first runs, pinned: the presets have since gained early stopping, TUTR's
+# augmentation and mode bank, and every form must train on the same recipe. (The records of
+# synth and univ name only the first two overrides: their presets then had the rest as defaults.)
+RECIPE = ["train.lr_schedule=cosine", "train.warmup_epochs=1", "train.patience=0",
+          "train.scale_aug_dist=uniform", "train.mode_smoothing=1", "train.mode_segments=[]"]
 MAE_FORMS = ("literal", "dot")
 HID_NORMS = ("none", "layernorm")
 

@@ -215,8 +215,8 @@ def _outputs_edited(predictor, monkeypatch, edit) -> None:
         def __getattr__(self, name):
             return getattr(session, name)
 
-        def run(self, names, feed):
-            return edit(session.run(names, feed))
+        def run(self, names, feed, run_options=None):
+            return edit(session.run(names, feed, run_options))
 
     monkeypatch.setattr(predictor, "_session", Edited())
 
