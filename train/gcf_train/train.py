@@ -187,13 +187,12 @@ def _train_epoch(model, state: RunState, objective, data: Scenes, config: RunCon
 
 
 def _save_epoch(out_dir: Path, state: RunState, config: RunConfig, epoch: int,
-                record: dict, improved: bool) -> None:
+                val: dict[str, float], record: dict, improved: bool) -> None:
     """Rank 0: append the epoch's record, write best.pt if it improved, and always last.pt."""
     with open(out_dir / "metrics.jsonl", "a") as log:
         log.write(json.dumps(record) + "\n")
     summary = {"best_val_minFDE": state.best, "best_val_metrics": state.best_metrics,
                "best_epoch": state.best_epoch}
-    val = {k[4:]: v for k, v in record.items() if k.startswith("val_")}
     if improved:  # best.pt stays small: no optimizer state
         save_checkpoint(out_dir / "best.pt", state.core, config, epoch, val, summary)
     save_checkpoint(out_dir / "last.pt", state.core, config, epoch, val,
@@ -269,7 +268,7 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
                           "samples_per_s": n_train / train_s, "world_size": world.size,
                           "lr": state.optimizer.param_groups[0]["lr"],
                           "replica_max_abs_diff": divergence, "best": improved}
-                _save_epoch(out_dir, state, config, epoch, record, improved)
+                _save_epoch(out_dir, state, config, epoch, val, record, improved)
                 progress.console.print(
                     f"epoch {epoch + 1}/{epochs}  loss {losses['loss']:.4f}  "
                     f"val minADE {val['minADE']:.3f}  minFDE {val['minFDE']:.3f}"
