@@ -95,6 +95,7 @@ def test_a_preset_builds_on_its_base_table_by_table(tmp_path):
 
 def test_the_scene_presets_share_the_pedestrian_recipe():
     recipe = load_config(CONFIGS / "pedestrian.toml")
+    assert recipe.data.held_out_scene == "all"  # on its own: the shipped pedestrian model
     for scene, k in (("eth", 50), ("hotel", 90), ("univ", 50), ("zara1", 70), ("zara2", 50)):
         config = load_config(CONFIGS / f"{scene}.toml")
         assert config.data.held_out_scene == scene and config.model.k_modes == k

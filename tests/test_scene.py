@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gcf_rt.errors import GcfError
 from gcf_rt.scene import build_scenes, normalize
 from gcf_rt.spec import SceneSpec
 from gcf_rt.tracks import resample, table_from_arrays
@@ -79,3 +80,18 @@ def test_eth_ucy_test_counts_match_the_standard_protocol(eth_ucy_root, monkeypat
     monkeypatch.setenv("GCF_DATA_DIR", str(eth_ucy_root))
     scenes = load_split(DataConfig(source="eth_ucy", held_out_scene=scene), SceneSpec(radius=2.0), "test")
     assert len(scenes) == ETH_UCY_TEST_AGENTS[scene]
+
+
+def test_all_scenes_take_every_recording_once_and_have_no_test_split(eth_ucy_root):
+    """held_out_scene="all" (the pedestrian model's data): each recording's train part once, as
+    the union of the five leave-one-out folders; no test split, since nothing is held out."""
+    from gcf_train.data import eth_ucy
+
+    train = eth_ucy.split_files(eth_ucy.ALL, "train", eth_ucy_root)
+    names = [p.name for p in train]
+    assert len(names) == len(set(names)) == 8  # the 8 recordings of SOURCE.md
+    for scene in eth_ucy.SCENES:  # every leave-one-out training file is among them
+        assert {p.name for p in eth_ucy.split_files(scene, "train", eth_ucy_root)} <= set(names)
+    assert len(eth_ucy.split_files(eth_ucy.ALL, "val", eth_ucy_root)) == 8
+    with pytest.raises(GcfError, match="no test split"):
+        eth_ucy.split_files(eth_ucy.ALL, "test", eth_ucy_root)

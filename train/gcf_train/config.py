@@ -27,7 +27,7 @@ class DataConfig:
     source: str = "synth"
     name: str = "synth"
     # eth_ucy: the scene held out for validation and test (leave-one-scene-out); its files live
-    # under $GCF_DATA_DIR/eth_ucy/<scene>/.
+    # under $GCF_DATA_DIR/eth_ucy/<scene>/. "all": train and validate on every recording.
     held_out_scene: str = "zara1"
     # synth: scenario and the seeds that make each split (test seeds never train).
     scenario: str = "mixed"

@@ -17,6 +17,8 @@ from gcf_rt.tracks import TrackTable, read_tracks_csv, table_from_arrays
 
 SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SPLITS = ("train", "val", "test")
+# Held-out scene value that trains on every recording's train part and validates on every val part.
+ALL = "all"
 STEP_S = 0.4  # annotation interval of every ETH/UCY file (2.5 Hz)
 
 
@@ -26,14 +28,31 @@ def data_root() -> Path:
 
 
 def split_files(scene: str, split: str, root: Path | None = None) -> list[Path]:
+    """The files of ``split`` with ``scene`` held out; with ``ALL``, the train or val parts of
+    every recording (the pedestrian model's data), which leaves no scene to test on."""
+    if scene == ALL:
+        return _all_recordings(split, root)
     if scene not in SCENES:
-        raise GcfError(f"unknown ETH/UCY scene {scene!r}; choose from {list(SCENES)}")
+        raise GcfError(f"unknown ETH/UCY scene {scene!r}; choose from {[*SCENES, ALL]}")
     folder = (root or data_root()) / "eth_ucy" / scene / split
     files = sorted(folder.glob("*.txt"))
     if not files:
         raise GcfError(f"no ETH/UCY files in {folder}; set GCF_DATA_DIR to the folder that "
                        "holds eth_ucy/")
     return files
+
+
+def _all_recordings(split: str, root: Path | None) -> list[Path]:
+    if split == "test":
+        raise GcfError(f"held_out_scene={ALL!r} trains on every scene, so it has no test split; "
+                       "score the model on a scene's validation split or a recording of your own")
+    # Each scene's folder holds the parts of every *other* recording; the union over the five
+    # folders is every recording once (the copies of a part are the same file, see SOURCE.md).
+    by_name: dict[str, Path] = {}
+    for scene in SCENES:
+        for path in split_files(scene, split, root):
+            by_name.setdefault(path.name, path)
+    return [by_name[name] for name in sorted(by_name)]
 
 
 def read_recording(path: Path) -> TrackTable:
