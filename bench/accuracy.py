@@ -21,13 +21,13 @@ import argparse
 import os
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import accuracy_plan  # noqa: E402
 import accuracy_report  # noqa: E402
 import accuracy_results  # noqa: E402
+import runner  # noqa: E402
 
 
 def run_and_record(job: accuracy_plan.Job, threads: int) -> str:
@@ -74,11 +74,8 @@ def main() -> None:
                 and (not args.runs or job.name in args.runs)]
         print(f"{len(jobs)} runs to go, {args.workers} at a time, {threads} thread(s) each",
               flush=True)
-        with ThreadPoolExecutor(args.workers) as pool:  # threads only wait on subprocesses
-            futures = [pool.submit(run_and_record, job, threads) for job in jobs]
-            for future in as_completed(futures):
-                print(future.result(), flush=True)
-                summarize()
+        runner.run_all(jobs, lambda job: run_and_record(job, threads), args.workers,
+                       after_each=summarize)
     summarize()
 
 

@@ -6,16 +6,13 @@ there, so that a committed record names no machine's paths.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import NamedTuple
 
 from gcf_rt.contract import VARIANTS
 from gcf_train.data.eth_ucy import SCENES
-
-ROOT = Path(__file__).resolve().parents[1]
+import runner
+from runner import ROOT
 RUNS = Path("runs") / "accuracy"  # relative to ROOT
 
 # Every run trains on its preset's own recipe and budget (configs/*.toml: epochs, patience,
@@ -75,17 +72,9 @@ def run(job: Job, threads: int) -> dict:
     """Train (resuming) and evaluate one job; its record, as `accuracy_results` stores it."""
     run_dir = ROOT / RUNS / job.name
     train, evaluate = commands(job, threads)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    log_path = run_dir / "train.log"  # one log per run: parallel runs must not interleave
-    print(f"start {job.name}: {' '.join(train)} (log: {log_path})", flush=True)
-    tic = time.time()
-    with log_path.open("a") as log_file:
-        def call(command: list[str]) -> None:  # "python" is the interpreter running this
-            subprocess.run([sys.executable, *command[1:]], check=True, cwd=ROOT, stdout=log_file,
-                           stderr=subprocess.STDOUT)
-        call(train)
-        wall = time.time() - tic
-        call(evaluate)
+    print(f"start {job.name}: {' '.join(train)}", flush=True)
+    wall = runner.run_logged([train], run_dir / "train.log")
+    runner.run_logged([evaluate], run_dir / "train.log")
     log = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     config = run_dir / "config.json"
     return {"data": job.data, "variant": job.variant, "seed": job.seed,

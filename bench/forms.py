@@ -13,13 +13,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
-import sys
-import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+import runner
+from runner import ROOT
+
 RESULTS = ROOT / "bench" / "results" / "forms"
 RUNS = Path("runs") / "forms"  # relative to ROOT, so that records hold no machine's paths
 
@@ -53,26 +51,22 @@ def command(data: str, mae: str, hid: str) -> list[str]:
             "--no-progress"] + [a for o in overrides for a in ("--set", o)]
 
 
-def run_one(data: str, mae: str, hid: str) -> None:
+def run_one(data: str, mae: str, hid: str) -> str:
     name = run_name(data, mae, hid)
     cmd = command(data, mae, hid)
     run_dir = ROOT / RUNS / name
-    run_dir.mkdir(parents=True, exist_ok=True)
     print(f"start {name}: {' '.join(cmd)}", flush=True)
-    tic = time.time()
-    with (run_dir / "train.log").open("a") as log:
-        subprocess.run([sys.executable, *cmd[1:]], check=True, cwd=ROOT, stdout=log,
-                       stderr=subprocess.STDOUT)
+    wall = runner.run_logged([cmd], run_dir / "train.log")
     curve = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     best = min(curve, key=lambda r: r["val_minFDE"])
     record = {"data": data, "mae_attention": mae, "hid_context_norm": hid,
               "command": " ".join(cmd), "best_epoch": best["epoch"],
               "val_minADE": best["val_minADE"], "val_minFDE": best["val_minFDE"],
               "samples_per_s": sorted(r["samples_per_s"] for r in curve)[len(curve) // 2],
-              "wall_s": time.time() - tic,
+              "wall_s": wall,
               "val_curve": [[r["epoch"], r["val_minADE"], r["val_minFDE"]] for r in curve]}
     (RESULTS / f"{name}.json").write_text(json.dumps(record, indent=1) + "\n")
-    print(f"done {name}: val minFDE {record['val_minFDE']:.4f}", flush=True)
+    return f"done {name}: val minFDE {record['val_minFDE']:.4f}"
 
 
 def summary() -> str:
@@ -95,9 +89,7 @@ def main() -> None:
     if not args.summary:
         RESULTS.mkdir(parents=True, exist_ok=True)
         todo = [r for r in plan() if not (RESULTS / f"{run_name(*r)}.json").is_file()]
-        with ThreadPoolExecutor(args.workers) as pool:
-            for future in [pool.submit(run_one, *r) for r in todo]:
-                future.result()
+        runner.run_all(todo, lambda r: run_one(*r), args.workers)
     print(summary())
 
 

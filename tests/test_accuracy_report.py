@@ -63,7 +63,8 @@ def test_summary_replaces_only_the_generated_block(accuracy, tmp_path, monkeypat
     assert "stale" not in text and "accuracy-y.md" in text
 
 
-def test_plan_covers_every_variant_and_scene_with_repo_relative_commands():
+def test_plan_covers_every_variant_and_scene_with_repo_relative_commands(monkeypatch):
+    monkeypatch.syspath_prepend(str(SCRIPT.parent))  # the bench scripts import their runner
     spec = importlib.util.spec_from_file_location("accuracy_plan", SCRIPT.with_name(
         "accuracy_plan.py"))
     plan = importlib.util.module_from_spec(spec)

@@ -1,0 +1,161 @@
+"""Fine-tuning study (issue: pretrained models and fine-tuning): what `gcf train --init` buys a
+user with a small data set of their own, against training from scratch on the same data and
+against the pretrained model as it is, all scored once on the same test file, beside constant
+velocity.
+
+Two small sets, both new to their pretrained model:
+- ``vehicles``: 3 minutes of the synthetic ``merge`` layout (the highway model trained on the
+  ``mixed`` one), validated on 2 minutes and tested on 10 minutes of other seeds;
+- ``pedestrians``: the first 10 % (in time) of crowds_zara01 trains, the next 5 % validates and
+  the last 85 % tests. The pretrained model is the pedestrian recipe with zara1 held out (the
+  accuracy study's ``zara1-gcf-s0``): the shipped ``pedestrian`` model has seen a part of every
+  ETH/UCY recording, so no test of it on ETH/UCY would be honest.
+
+Each arm leaves ``bench/results/finetune/<set>-<arm>.json``, so the study resumes arm by arm;
+``--summary`` prints the README's table.
+
+    python bench/finetune.py              # run what is missing
+    python bench/finetune.py --summary
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+import runner
+from runner import ROOT
+
+RESULTS = ROOT / "bench" / "results" / "finetune"
+RUNS = Path("runs") / "finetune"  # relative to ROOT; also holds the generated small sets
+ARMS = ("pretrained", "scratch", "init")
+
+
+class SmallSet(NamedTuple):
+    name: str
+    preset: str  # the recipe both trained arms use (configs/<preset>.toml)
+    pretrained: str  # checkpoint of the pretrained arm and of --init, relative to ROOT
+    overrides: list[str]  # beyond the data files
+
+
+SETS = {
+    "vehicles": SmallSet("vehicles", "synth", "models/highway.pt", []),
+    "pedestrians": SmallSet("pedestrians", "zara1", "runs/accuracy/zara1-gcf-s0/best.pt", []),
+}
+VEHICLE_SEEDS = {"train": (11, 180.0), "val": (111, 120.0), "test": (211, 600.0)}
+PEDESTRIAN_CUTS = {"train": (0.0, 0.10), "val": (0.10, 0.15), "test": (0.15, 1.0)}
+
+
+def data_files(small: SmallSet) -> dict[str, Path]:
+    """The set's train/val/test CSVs under RUNS (relative to ROOT), written on first use."""
+    folder = RUNS / "data" / small.name
+    files = {split: folder / f"{split}.csv" for split in ("train", "val", "test")}
+    if not all((ROOT / f).is_file() for f in files.values()):
+        (ROOT / folder).mkdir(parents=True, exist_ok=True)
+        write = _write_vehicles if small.name == "vehicles" else _write_pedestrians
+        write({split: ROOT / f for split, f in files.items()})
+    return files
+
+
+def _write_vehicles(files: dict[str, Path]) -> None:
+    from gcf_train.data import synth
+
+    for split, (seed, duration) in VEHICLE_SEEDS.items():
+        synth.write_tracks_csv(synth.simulate("merge", seed, duration), files[split])
+
+
+def _write_pedestrians(files: dict[str, Path]) -> None:
+    """Cut the held-out recording by time; a walker crossing a cut is split in two there, so no
+    window of one split overlaps another."""
+    from gcf_train.data import eth_ucy, synth
+    from gcf_rt.tracks import table_from_arrays
+
+    (path,) = eth_ucy.split_files("zara1", "test")
+    table = eth_ucy.read_recording(path)
+    span = table.time.max() - table.time.min()
+    for split, (lo, hi) in PEDESTRIAN_CUTS.items():
+        t = table.time - table.time.min()
+        keep = (t >= lo * span) & ((t < hi * span) if hi < 1.0 else np.ones_like(t, bool))
+        part = table_from_arrays(table.time[keep], table.agent_names[table.agent[keep]],
+                                 table.xy[keep], source=str(path))
+        synth.write_tracks_csv(part, files[split])
+
+
+def commands(small: SmallSet, arm: str) -> list[list[str]]:
+    """The command lines of one arm, relative to ROOT: train (not for ``pretrained``), then
+    score the selected checkpoint on the set's test file."""
+    files = data_files(small)
+    run_dir = RUNS / f"{small.name}-{arm}"
+    ckpt = small.pretrained if arm == "pretrained" else str(run_dir / "best.pt")
+    evaluate = ["python", "-m", "gcf_train", "eval", "--ckpt", ckpt, "--data",
+                str(files["test"]), "--json", str(run_dir / "test.json")]
+    if arm == "pretrained":
+        return [evaluate]
+    sets = ["data.source=csv", f"data.name={small.name}",
+            f"data.train_files=[\"{files['train']}\"]", f"data.val_files=[\"{files['val']}\"]",
+            f"data.test_files=[\"{files['test']}\"]", *small.overrides]
+    train = ["python", "-m", "gcf_train", "train", "--config", f"configs/{small.preset}.toml",
+             "--out", str(run_dir), "--resume", "--no-progress",
+             *[a for o in sets for a in ("--set", o)]]
+    if arm == "init":
+        train += ["--init", small.pretrained]
+    return [train, evaluate]
+
+
+def run_arm(job: tuple[str, str]) -> str:
+    name, arm = job
+    small = SETS[name]
+    cmds = commands(small, arm)
+    run_dir = ROOT / RUNS / f"{name}-{arm}"
+    wall = runner.run_logged(cmds, run_dir / "run.log")
+    test = json.loads((run_dir / "test.json").read_text())
+    curve = run_dir / "metrics.jsonl"
+    epochs = len(curve.read_text().splitlines()) if curve.is_file() else 0
+    record = {"set": name, "arm": arm, "commands": [" ".join(c) for c in cmds],
+              "epochs": epochs, "wall_s": wall, "test": test}
+    (RESULTS / f"{name}-{arm}.json").write_text(json.dumps(record, indent=1) + "\n")
+    return f"done {name}-{arm}"
+
+
+def summary() -> str:
+    rows = ["| small set | arm | epochs | test minADE | test minFDE | CV minADE | CV minFDE "
+            "| test scenes |", "|---|---|---|---|---|---|---|---|"]
+    for name in SETS:
+        for arm in ARMS:
+            path = RESULTS / f"{name}-{arm}.json"
+            if not path.is_file():
+                continue
+            r = json.loads(path.read_text())
+            test = r["test"]
+            (variant,) = [k for k, v in test.items() if isinstance(v, dict) and k != "cv"]
+            m, cv = test[variant], test["cv"]
+            rows.append(f"| {name} | {arm} | {r['epochs'] or '-'} | {m['minADE']:.3f} | "
+                        f"{m['minFDE']:.3f} | {cv['minADE']:.3f} | {cv['minFDE']:.3f} | "
+                        f"{test['samples']} |")
+    return "\n".join(rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--sets", nargs="*", default=list(SETS), choices=list(SETS))
+    parser.add_argument("--summary", action="store_true")
+    args = parser.parse_args()
+    if not args.summary:
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        todo = [(name, arm) for name in args.sets for arm in ARMS
+                if not (RESULTS / f"{name}-{arm}.json").is_file()]
+        missing = {SETS[name].pretrained for name, _ in todo
+                   if not (ROOT / SETS[name].pretrained).is_file()}
+        if missing:
+            raise SystemExit(f"pretrained checkpoint(s) missing: {sorted(missing)} (make model; "
+                             "python bench/accuracy.py --runs zara1-gcf-s0)")
+        runner.run_all(todo, run_arm, args.workers)
+    print(summary())
+
+
+if __name__ == "__main__":
+    main()
