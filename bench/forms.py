@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import runner
 from runner import ROOT
@@ -32,51 +33,66 @@ RECIPE = ["train.lr_schedule=cosine", "train.warmup_epochs=1", "train.patience=0
           "train.scale_aug_dist=uniform", "train.mode_smoothing=1", "train.mode_segments=[]"]
 MAE_FORMS = ("literal", "dot")
 HID_NORMS = ("none", "layernorm")
+# The form each preset takes (README, "Choices"), trained once more under bf16 autocast: bf16
+# becomes a preset's precision only where its validation minFDE is no worse.
+CHOSEN = {"synth": ("dot", "layernorm"), "univ": ("literal", "layernorm"),
+          "zara2": ("literal", "layernorm")}
 
 
-def plan() -> list[tuple[str, str, str]]:
-    """(data, mae form, hid norm): the fast data sets first, the 2x2 forms within each."""
-    return [(data, mae, hid) for data in BUDGET for mae in MAE_FORMS for hid in HID_NORMS]
+class FormRun(NamedTuple):
+    data: str
+    mae: str
+    hid: str
+    precision: str = "fp32"
+
+    @property
+    def name(self) -> str:
+        suffix = "" if self.precision == "fp32" else f"-{self.precision}"
+        return f"{self.data}-{self.mae}-{self.hid}{suffix}"
 
 
-def run_name(data: str, mae: str, hid: str) -> str:
-    return f"{data}-{mae}-{hid}"
+def plan() -> list[FormRun]:
+    """The fast data sets first, the 2x2 forms within each; then the bf16 check."""
+    forms = [FormRun(data, mae, hid) for data in BUDGET for mae in MAE_FORMS for hid in HID_NORMS]
+    return forms + [FormRun(data, *form, "bf16") for data, form in CHOSEN.items()]
 
 
-def command(data: str, mae: str, hid: str) -> list[str]:
-    overrides = BUDGET[data] + RECIPE + [f"model.mae_attention={mae}",
-                                         f"model.hid_context_norm={hid}", "train.threads=1"]
-    return ["python", "-m", "gcf_train", "train", "--config", f"configs/{data}.toml",
-            "--variant", "gcf", "--out", str(RUNS / run_name(data, mae, hid)), "--resume",
+def command(run: FormRun) -> list[str]:
+    overrides = BUDGET[run.data] + RECIPE + [
+        f"model.mae_attention={run.mae}", f"model.hid_context_norm={run.hid}",
+        f"train.precision={run.precision}", "train.threads=1"]
+    return ["python", "-m", "gcf_train", "train", "--config", f"configs/{run.data}.toml",
+            "--variant", "gcf", "--out", str(RUNS / run.name), "--resume",
             "--no-progress"] + [a for o in overrides for a in ("--set", o)]
 
 
-def run_one(data: str, mae: str, hid: str) -> str:
-    name = run_name(data, mae, hid)
-    cmd = command(data, mae, hid)
-    run_dir = ROOT / RUNS / name
-    print(f"start {name}: {' '.join(cmd)}", flush=True)
+def run_one(run: FormRun) -> str:
+    cmd = command(run)
+    run_dir = ROOT / RUNS / run.name
+    print(f"start {run.name}: {' '.join(cmd)}", flush=True)
     wall = runner.run_logged([cmd], run_dir / "train.log")
     curve = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     best = min(curve, key=lambda r: r["val_minFDE"])
-    record = {"data": data, "mae_attention": mae, "hid_context_norm": hid,
+    record = {"data": run.data, "mae_attention": run.mae, "hid_context_norm": run.hid,
+              "precision": run.precision,
               "command": " ".join(cmd), "best_epoch": best["epoch"],
               "val_minADE": best["val_minADE"], "val_minFDE": best["val_minFDE"],
               "samples_per_s": sorted(r["samples_per_s"] for r in curve)[len(curve) // 2],
               "wall_s": wall,
               "val_curve": [[r["epoch"], r["val_minADE"], r["val_minFDE"]] for r in curve]}
-    (RESULTS / f"{name}.json").write_text(json.dumps(record, indent=1) + "\n")
-    return f"done {name}: val minFDE {record['val_minFDE']:.4f}"
+    (RESULTS / f"{run.name}.json").write_text(json.dumps(record, indent=1) + "\n")
+    return f"done {run.name}: val minFDE {record['val_minFDE']:.4f}"
 
 
 def summary() -> str:
-    rows = ["| data | mae_attention | hid_context_norm | val minADE | val minFDE | best epoch "
-            "| samples/s |", "|---|---|---|---|---|---|---|"]
-    for data, mae, hid in plan():
-        path = RESULTS / f"{run_name(data, mae, hid)}.json"
+    rows = ["| data | mae_attention | hid_context_norm | precision | val minADE | val minFDE "
+            "| best epoch | samples/s |", "|---|---|---|---|---|---|---|---|"]
+    for run in plan():
+        path = RESULTS / f"{run.name}.json"
         if path.is_file():
             r = json.loads(path.read_text())
-            rows.append(f"| {data} | {mae} | {hid} | {r['val_minADE']:.4f} | "
+            rows.append(f"| {run.data} | {run.mae} | {run.hid} | {run.precision} | "
+                        f"{r['val_minADE']:.4f} | "
                         f"{r['val_minFDE']:.4f} | {r['best_epoch']} | {r['samples_per_s']:.0f} |")
     return "\n".join(rows)
 
@@ -88,8 +104,8 @@ def main() -> None:
     args = parser.parse_args()
     if not args.summary:
         RESULTS.mkdir(parents=True, exist_ok=True)
-        todo = [r for r in plan() if not (RESULTS / f"{run_name(*r)}.json").is_file()]
-        runner.run_all(todo, lambda r: run_one(*r), args.workers)
+        todo = [run for run in plan() if not (RESULTS / f"{run.name}.json").is_file()]
+        runner.run_all(todo, run_one, args.workers)
     print(summary())
 
 
