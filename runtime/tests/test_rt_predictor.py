@@ -230,3 +230,29 @@ def test_unavailable_provider_falls_back_with_a_log(model_path, caplog):
                                                     "CPUExecutionProvider"])
     assert fallback.providers == ["CPUExecutionProvider"]
     assert "NoSuchExecutionProvider" in caplog.text
+
+
+def test_batched_selection_equals_one_target_at_a_time(predictor):
+    """The vectorised plain-array path chooses, pads and drops exactly as `select_neighbors`
+    and `assemble` do for each target alone: over the cap, on ties, at the radius, masked."""
+    from gcf_rt.arrays import scenes_from_arrays
+    from gcf_rt.scene import assemble, select_neighbors
+
+    spec = predictor.metadata.spec
+    rng = np.random.default_rng(3)
+    n, m = 7, 2 * spec.neighbor_slots
+    targets = rng.normal(size=(n, spec.t_obs, 2)) * 5
+    offsets = rng.uniform(-0.7, 0.7, size=(n, m, 1, 2)) * spec.radius
+    offsets[:, 1] = offsets[:, 0]  # exact ties, broken by index
+    candidates = targets[:, None] + offsets
+    candidates[0, 2] = targets[0] + [spec.radius, 0.0]  # on the radius: outside
+    mask = rng.random((n, m)) > 0.2
+    batched = scenes_from_arrays(spec, targets, candidates, mask)
+    for b in range(n):
+        own = candidates[b][mask[b]]
+        chosen, dropped = select_neighbors(targets[b:b + 1], own, np.array([-1]), spec)
+        slots, slot_mask = assemble(targets[b:b + 1], own, chosen, spec)
+        np.testing.assert_array_equal(batched.neighbor_obs[b], slots[0])
+        np.testing.assert_array_equal(batched.neighbor_mask[b], slot_mask[0])
+        assert batched.n_dropped[b] == dropped[0]
+    assert batched.n_dropped.max() > 0  # the cap was reached somewhere

@@ -5,7 +5,8 @@ import numpy as np
 
 from gcf_rt.errors import GcfError
 from gcf_rt.finite import quiet_overflow, require_finite
-from gcf_rt.scene import Scenes, assemble, empty_scenes, select_neighbors
+from gcf_rt.scene import (SELECTION_PAIRS, Scenes, assemble, empty_scenes,
+                          mean_distance_each, nearest_within)
 from gcf_rt.spec import SceneSpec
 
 
@@ -13,7 +14,7 @@ def scenes_from_arrays(spec: SceneSpec, target_obs: np.ndarray, neighbors: np.nd
                        neighbor_mask: np.ndarray | None = None) -> Scenes:
     """World-frame `Scenes` from target histories [B, T_obs, 2] and optional candidate histories
     [B, M, T_obs, 2] (other agents only) with mask [B, M]; each target's neighbours are chosen
-    among its own candidates with `select_neighbors` (nearest first within the radius)."""
+    among its own candidates as `select_neighbors` chooses (nearest first within the radius)."""
     target_obs = np.asarray(target_obs, dtype=np.float64)
     if target_obs.ndim != 3 or target_obs.shape[1:] != (spec.t_obs, 2):
         raise GcfError(f"target histories must be [B, {spec.t_obs}, 2], got "
@@ -34,16 +35,18 @@ def scenes_from_arrays(spec: SceneSpec, target_obs: np.ndarray, neighbors: np.nd
     require_finite(neighbors[mask], "neighbour histories")
     if n == 0:
         return empty_scenes(spec, np.array([], dtype=str))
-    slots = np.zeros((n, spec.n_max, spec.t_obs, 2))
-    slot_mask = np.zeros((n, spec.n_max), dtype=bool)
-    dropped = np.zeros(n, dtype=np.int64)
-    no_self = np.array([-1])
+    chosen = np.empty((n, spec.neighbor_slots), dtype=np.int64)
+    dropped = np.empty(n, dtype=np.int64)
+    # Every target at once (no per-target loop: batch 1 costs little more than the session run),
+    # in blocks that keep the distance temporaries near SELECTION_PAIRS pairs.
+    block = max(1, SELECTION_PAIRS // max(1, neighbors.shape[1]))
     with quiet_overflow():
-        for b in range(n):  # each target has its own candidates
-            target, candidates = target_obs[b:b + 1], neighbors[b][mask[b]]
-            chosen, n_dropped = select_neighbors(target, candidates, no_self, spec)
-            slots[b:b + 1], slot_mask[b:b + 1] = assemble(target, candidates, chosen, spec)
-            dropped[b] = n_dropped[0]
+        for lo in range(0, n, block):
+            rows = slice(lo, lo + block)
+            dist = mean_distance_each(target_obs[rows], neighbors[rows])
+            dist[~mask[rows]] = np.inf  # a masked-out candidate is never chosen
+            chosen[rows], dropped[rows] = nearest_within(dist, spec.radius, spec.neighbor_slots)
+        slots, slot_mask = assemble(target_obs, neighbors, chosen, spec)
     unknown = np.full(n, -1, dtype=np.int64)
     return Scenes(target_obs, slots, slot_mask, None, unknown,
                   np.full((n, spec.n_max), -1, dtype=np.int64), unknown, dropped,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, field, fields
+from functools import cached_property
 from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
@@ -138,7 +139,7 @@ class ModelMetadata:
         """The metadata of a model built on ``spec``; ``facts`` are the fields beyond it."""
         return cls(**spec.to_dict(), **facts)
 
-    @property
+    @cached_property  # metadata never changes; every prediction asks for the spec
     def spec(self) -> SceneSpec:
         return SceneSpec(**{f.name: getattr(self, f.name) for f in fields(SceneSpec)})
 

@@ -79,18 +79,21 @@ class Predictor:
         plain arrays are selected and padded as in `scenes_from_arrays`. ``top_k`` (at most the
         model's) keeps the k most probable modes and renormalises their probabilities.
         """
-        from_arrays = not isinstance(scenes, Scenes)
-        if from_arrays:
-            scenes = self.scenes_from_arrays(scenes, neighbors, neighbor_mask)
-        elif neighbors is not None or neighbor_mask is not None:
-            raise GcfError("neighbours come inside a Scenes batch; pass them only with plain "
-                           "target arrays")
-        return self._predict(scenes, top_k, (), with_ids=not from_arrays)[0]
+        if isinstance(scenes, Scenes):
+            if neighbors is not None or neighbor_mask is not None:
+                raise GcfError("neighbours come inside a Scenes batch; pass them only with plain "
+                               "target arrays")
+            self._check_scenes(scenes)
+            return self._predict(scenes, top_k, (), with_ids=True)[0]
+        # Scenes built here have the model's shapes and were checked finite as they were built.
+        return self._predict(self.scenes_from_arrays(scenes, neighbors, neighbor_mask), top_k,
+                             (), with_ids=False)[0]
 
     def predict_with_outputs(self, scenes: Scenes, outputs: Sequence[str], *,
                              top_k: int | None = None) -> tuple[Prediction, dict[str, np.ndarray]]:
         """`predict` a `Scenes` batch and also fetch the named extra ``outputs`` (such as the
         attention maps of `attention_names`), raw: all of the model's top-k rows."""
+        self._check_scenes(scenes)
         return self._predict(scenes, top_k, outputs, with_ids=True)
 
     def explain(self, scenes: Scenes, *, top_k: int | None = None) -> Explanation:
@@ -145,7 +148,6 @@ class Predictor:
     def _predict(self, scenes: Scenes, top_k: int | None, extra: Sequence[str], *,
                  with_ids: bool) -> tuple[Prediction, dict[str, np.ndarray]]:
         """Run checked scenes in chunks of ``max_batch``; also fetch the ``extra`` outputs."""
-        self._check_scenes(scenes)
         k = self._top_k(top_k)
         n = len(scenes)
         trajectories = np.empty((n, k, self.metadata.t_pred, 2))

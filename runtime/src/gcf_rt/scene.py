@@ -85,6 +85,13 @@ def mean_distance(target_obs: np.ndarray, candidates: np.ndarray) -> np.ndarray:
     return np.sqrt((diff ** 2).sum(-1)).mean(-1)
 
 
+def mean_distance_each(target_obs: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    """`mean_distance` of each target to its own candidates: [T, T_obs, 2] x [T, C, T_obs, 2]
+    -> [T, C], element for element the same arithmetic."""
+    diff = candidates - target_obs[:, None, :, :]
+    return np.sqrt((diff ** 2).sum(-1)).mean(-1)
+
+
 def select_neighbors(target_obs: np.ndarray, candidates: np.ndarray, self_index: np.ndarray,
                      spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
     """Pick each target's neighbours among ``candidates`` (eq. 2 and section 2.1.4).
@@ -111,15 +118,19 @@ def select_neighbors(target_obs: np.ndarray, candidates: np.ndarray, self_index:
 
 def _select_block(target_obs: np.ndarray, candidates: np.ndarray, self_index: np.ndarray,
                   spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
-    n_targets, slots = target_obs.shape[0], spec.neighbor_slots
-    chosen = np.full((n_targets, slots), -1, dtype=np.int64)
     dist = mean_distance(target_obs, candidates)
-    rows = np.arange(n_targets)
     own = self_index >= 0
-    dist[rows[own], self_index[own]] = np.inf
-    inside = dist < spec.radius
-    dist[~inside] = np.inf
-    order = np.argsort(dist, axis=1, kind="stable")[:, :slots]
+    dist[np.flatnonzero(own), self_index[own]] = np.inf
+    return nearest_within(dist, spec.radius, spec.neighbor_slots)
+
+
+def nearest_within(dist: np.ndarray, radius: float, slots: int) -> tuple[np.ndarray, np.ndarray]:
+    """Section 2.1.4's choice from eq. (2)'s distances [T, C] (inf: never a neighbour): the
+    candidates below ``radius``, nearest first (ties by index), up to ``slots`` [T, slots] (-1
+    pads), and the count the cap dropped [T]."""
+    chosen = np.full((dist.shape[0], slots), -1, dtype=np.int64)
+    inside = dist < radius
+    order = np.argsort(np.where(inside, dist, np.inf), axis=1, kind="stable")[:, :slots]
     n_inside = inside.sum(1)
     take = np.arange(order.shape[1])[None, :] < np.minimum(n_inside, slots)[:, None]
     chosen[:, :order.shape[1]] = np.where(take, order, -1)
@@ -128,7 +139,9 @@ def _select_block(target_obs: np.ndarray, candidates: np.ndarray, self_index: np
 
 def assemble(target_obs: np.ndarray, candidates: np.ndarray, chosen: np.ndarray,
              spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Padded neighbour tensor [T, N_max, T_obs, 2] and mask [T, N_max] from chosen indices.
+    """Padded neighbour tensor [T, N_max, T_obs, 2] and mask [T, N_max] from chosen indices
+    into ``candidates``: shared by all targets [C, T_obs, 2], or each target's own
+    [T, C, T_obs, 2].
 
     With ``spec.target_as_neighbor`` the target's own history fills slot 0.
     """
@@ -140,8 +153,11 @@ def assemble(target_obs: np.ndarray, candidates: np.ndarray, chosen: np.ndarray,
         neighbors[:, 0] = target_obs
         mask[:, 0] = True
     valid = chosen >= 0
-    if candidates.shape[0]:
-        neighbors[:, first:][valid] = candidates[chosen[valid]]
+    if candidates.shape[-3]:
+        rows, cols = np.nonzero(valid)
+        picked = (candidates[rows, chosen[rows, cols]] if candidates.ndim == 4
+                  else candidates[chosen[rows, cols]])
+        neighbors[rows, first + cols] = picked
     mask[:, first:] = valid
     return neighbors, mask
 
