@@ -16,14 +16,14 @@ from pathlib import Path
 import pytest
 
 from gcf_rt import Predictor, TrackTable, read_tracks_csv, table_from_arrays
-from gcf_rt.predictor import SHIPPED_MODEL
+from gcf_rt.registry import DEFAULT_MODEL, registered
 
 from rt_helpers import table_rows, write_csv
 
 
-def _packaged(env: str, *parts: str) -> Path:
+def _packaged(env: str, default: Path) -> Path:
     override = os.environ.get(env)
-    path = Path(override) if override else Path(str(resources.files("gcf_rt").joinpath(*parts)))
+    path = Path(override) if override else default
     if not path.is_file():
         pytest.fail(f"{path} is missing (set {env} to test another file)")
     return path
@@ -31,12 +31,13 @@ def _packaged(env: str, *parts: str) -> Path:
 
 @pytest.fixture(scope="session")
 def model_path() -> Path:
-    return _packaged("GCF_RT_TEST_MODEL", "models", SHIPPED_MODEL)
+    return _packaged("GCF_RT_TEST_MODEL", registered(DEFAULT_MODEL).path())
 
 
 @pytest.fixture(scope="session")
 def sample_csv() -> Path:
-    return _packaged("GCF_RT_TEST_TRACKS", "data", "sample_tracks.csv")
+    return _packaged("GCF_RT_TEST_TRACKS",
+                     Path(str(resources.files("gcf_rt").joinpath("data", "sample_tracks.csv"))))
 
 
 @pytest.fixture(scope="session")

@@ -2,12 +2,13 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 
 import numpy as np
 import pytest
 
-from gcf_rt import ColumnMap, read_tracks_csv
+from gcf_rt import ColumnMap, Predictor, read_tracks_csv
 from gcf_rt.session import read_metadata
 from gcf_rt.output import CSV_HEADER, format_number
 
@@ -228,3 +229,39 @@ def test_bad_options_fail_with_one_line(model_path, tmp_path, args, fragment):
     assert done.returncode == 2
     assert "Traceback" not in done.stderr + done.stdout
     assert fragment in done.stderr
+
+
+@pytest.mark.parametrize("command", ["predict", "explain"])
+def test_threads_reach_the_session_options(command, monkeypatch, sample_window_csv, tmp_path):
+    import gcf_rt.session
+
+    seen = []
+    original = gcf_rt.session.session_options
+
+    def spy(threads=None, *args):
+        options = original(threads, *args)
+        seen.append(options.intra_op_num_threads)
+        return options
+
+    monkeypatch.setattr(gcf_rt.session, "session_options", spy)
+    # --at 0.0 has no history, so explain stops after loading the model; only the load matters.
+    args = {"predict": ["predict", sample_window_csv, "--out", tmp_path / "p.csv"],
+            "explain": ["explain", sample_window_csv, "--agent", "0", "--at", 0.0,
+                        "--out", tmp_path]}[command]
+    invoke_cli(*args, "--threads", 1)
+    assert seen == [1]
+
+
+def test_threads_are_validated_with_one_line(sample_window_csv):
+    for threads in ("0", "-3"):
+        done = run_cli("predict", sample_window_csv, "--threads", threads)
+        assert done.returncode == 2
+        assert "Traceback" not in done.stderr + done.stdout
+        assert done.stderr.strip().splitlines() == [
+            f"gcf-rt: error: threads must be between 1 and the {os.cpu_count()} cores here, "
+            f"got {threads}"]
+
+
+def test_predictor_threads_set_intra_op_threads(model_path):
+    assert Predictor(model_path, threads=1)._session.get_session_options() \
+        .intra_op_num_threads == 1

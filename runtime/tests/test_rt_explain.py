@@ -10,7 +10,6 @@ import json
 import os
 import sys
 from dataclasses import fields, replace
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -18,8 +17,9 @@ import pytest
 
 from gcf_rt import GcfError, Predictor, Scenes, TrackTable, build_scenes, resample
 from gcf_rt.contract import ATTENTION_AXES, DECODER_MAPS, ENCODER_MAPS
-from gcf_rt.explain import (EXPLANATION_JSON, NO_ATTENTION, SHIPPED_ATTENTION_MODEL,
-                            DecoderAttention, EncoderAttention, Explanation, agent_scene)
+from gcf_rt.explain import (EXPLANATION_JSON, NO_ATTENTION, DecoderAttention, EncoderAttention,
+                            Explanation, agent_scene)
+from gcf_rt.registry import DEFAULT_MODEL, Twin, registered
 
 from rt_helpers import invoke_cli, run_cli
 
@@ -30,8 +30,7 @@ ATOL = 1e-5  # float32 softmax sums
 @pytest.fixture(scope="session")
 def attention_model_path() -> Path:
     override = os.environ.get("GCF_RT_TEST_ATTENTION_MODEL")
-    path = Path(override) if override else Path(str(
-        resources.files("gcf_rt").joinpath("models", SHIPPED_ATTENTION_MODEL)))
+    path = Path(override) if override else registered(DEFAULT_MODEL).path(Twin.ATTENTION)
     if not path.is_file():
         pytest.skip(f"{path} is missing: make it with `gcf export --ckpt models/gcf_synth.pt "
                     f"--with-attention --out {path}` (or set GCF_RT_TEST_ATTENTION_MODEL)")

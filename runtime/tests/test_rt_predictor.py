@@ -9,7 +9,7 @@ import pytest
 
 from gcf_rt import GcfError, Predictor, build_scenes, resample, table_from_arrays
 from gcf_rt.contract import ModelMetadata
-from gcf_rt.predictor import SHIPPED_MODEL
+from gcf_rt.registry import DEFAULT_MODEL, registered
 from gcf_rt.session import read_metadata
 
 from rt_helpers import copy_with_metadata, model_props, moving
@@ -30,7 +30,7 @@ def _moved(table, shift=(0.0, 0.0), angle=0.0):
 
 def test_default_model_is_the_shipped_one():
     predictor = Predictor()
-    assert Path(predictor.model_path).name == SHIPPED_MODEL
+    assert Path(predictor.model_path) == registered(DEFAULT_MODEL).path()
     assert predictor.metadata == read_metadata(predictor.model_path)
 
 

@@ -12,7 +12,6 @@ import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import asdict
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -20,10 +19,11 @@ import numpy as np
 import typer
 
 from gcf_rt.errors import GcfError, one_line
-from gcf_rt.explain import (EXPLANATION_JSON, SHIPPED_ATTENTION_MODEL, agent_scene,
-                            require_attention, write_explanation_json)
+from gcf_rt.explain import EXPLANATION_JSON, agent_scene, require_attention, write_explanation_json
 from gcf_rt.output import PredictionWriter, check_output_path
 from gcf_rt.predictor import Predictor
+from gcf_rt.registry import (DEFAULT_MODEL, REGISTRY, ListedModel, Twin, list_models, model_names,
+                             resolve_model)
 from gcf_rt.results import Prediction
 from gcf_rt.tracks import ColumnMap, TrackTable, read_tracks_csv
 
@@ -37,8 +37,12 @@ _COLUMNS = ColumnMap()  # the column options' defaults
 
 TracksArgument = Annotated[Path, typer.Argument(
     help="Track file: one row per (time, agent) sample.")]
-ModelOption = Annotated[Optional[Path], typer.Option(
-    "--model", help="ONNX export to use (default: the model shipped with gcf-rt).")]
+_NAMES = ", ".join(model_names())
+ModelOption = Annotated[Optional[str], typer.Option(
+    "--model", help=f"ONNX export, or a shipped model's name ({_NAMES}; see `gcf-rt models`; "
+                    f"default {DEFAULT_MODEL}).")]
+ThreadsOption = Annotated[Optional[int], typer.Option(
+    help="onnxruntime intra-op threads, 1..the cores here (default: onnxruntime's choice).")]
 TimeColOption = Annotated[str, typer.Option(help="Time column.")]
 IdColOption = Annotated[str, typer.Option(help="Agent id column.")]
 XColOption = Annotated[str, typer.Option(help="x column (metres).")]
@@ -90,6 +94,7 @@ def _time_column_noted(table: TrackTable, time_col: str, time_unit: float) -> It
 def predict(
     tracks: TracksArgument,
     model: ModelOption = None,
+    threads: ThreadsOption = None,
     time_col: TimeColOption = _COLUMNS.time,
     id_col: IdColOption = _COLUMNS.agent,
     x_col: XColOption = _COLUMNS.x,
@@ -107,13 +112,13 @@ def predict(
 ) -> None:
     """Predict every agent with enough history; write one CSV row per predicted point."""
     with _bad_input_exits():
-        inputs = [tracks] if model is None else [tracks, model]
+        inputs = [tracks, resolve_model(model)]
         if out is not None:
             check_output_path(out, *inputs)
         if plot is not None:
             from gcf_rt.plot import check_plot_path
             check_plot_path(plot, *inputs, *([] if out is None else [out]))
-        predictor = Predictor(model)
+        predictor = Predictor(inputs[1], threads)
         table = read_tracks_csv(tracks, ColumnMap(time_col, id_col, x_col, y_col),
                                 time_unit=time_unit)
         tally = _Tally()
@@ -158,9 +163,11 @@ def explain(
         help="Time of the target's last observation (time-column units, on the model grid).")],
     out: Annotated[Path, typer.Option(
         help="Folder for the figures and explanation.json (made if missing).")],
-    model: Annotated[Optional[Path], typer.Option(
-        "--model", help="ONNX export with attention outputs (gcf export --with-attention; "
-                        f"default: the shipped {SHIPPED_ATTENTION_MODEL}).")] = None,
+    model: Annotated[Optional[str], typer.Option(
+        "--model", help="ONNX export with attention outputs (gcf export --with-attention), or a "
+                        f"shipped model's name, whose attention twin is used ({_NAMES}; default "
+                        f"{DEFAULT_MODEL}).")] = None,
+    threads: ThreadsOption = None,
     time_col: TimeColOption = _COLUMNS.time,
     id_col: IdColOption = _COLUMNS.agent,
     x_col: XColOption = _COLUMNS.x,
@@ -175,7 +182,7 @@ def explain(
         from gcf_rt.plot import require_matplotlib
 
         require_matplotlib()
-        predictor = _attention_predictor(model)
+        predictor = Predictor(resolve_model(model, attention=True), threads)
         require_attention(predictor)
         table = read_tracks_csv(tracks, ColumnMap(time_col, id_col, x_col, y_col),
                                 time_unit=time_unit)
@@ -195,8 +202,9 @@ def explain(
 
 
 @app.command()
-def info(model: Annotated[Optional[Path], typer.Argument(
-        help="ONNX export (default: the model shipped with gcf-rt).")] = None) -> None:
+def info(model: Annotated[Optional[str], typer.Argument(
+        help=f"ONNX export, or a shipped model's name ({_NAMES}; default "
+             f"{DEFAULT_MODEL}).")] = None) -> None:
     """Print a model's metadata and its input/output names, shapes and types."""
     with _bad_input_exits():
         predictor = Predictor(model)
@@ -210,12 +218,35 @@ def info(model: Annotated[Optional[Path], typer.Argument(
                 typer.echo(f"  {tensor.name}: {tensor.dtype} [{shape}]")
 
 
-def _attention_predictor(model: Path | None) -> Predictor:
-    """The given model, or the attention export shipped with gcf-rt."""
-    if model is not None:
-        return Predictor(model)
-    with resources.as_file(resources.files("gcf_rt") / "models" / SHIPPED_ATTENTION_MODEL) as path:
-        return Predictor(path)
+@app.command()
+def models(paths: Annotated[bool, typer.Option(
+        "--paths", help="Print each installed file's absolute path instead (name, twin, path), "
+                        "e.g. for the C++ gcf_predict --model.")] = False) -> None:
+    """List the shipped models: name, training data, step, horizon, validation metrics, size."""
+    with _bad_input_exits():
+        if paths:
+            for entry in REGISTRY:
+                for twin in Twin:
+                    if entry.path(twin).is_file():
+                        typer.echo(f"{entry.name}\t{twin.value}\t{entry.path(twin).resolve()}")
+            return
+        rows = [_MODEL_COLUMNS] + [_model_row(listed) for listed in list_models()]
+        widths = [max(len(row[i]) for row in rows) for i in range(len(_MODEL_COLUMNS))]
+        for row in rows:
+            typer.echo("  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
+
+
+_MODEL_COLUMNS = ("name", "data", "precision", "dt", "horizon", "validation", "size")
+
+
+def _model_row(listed: ListedModel) -> tuple[str, ...]:
+    meta = listed.metadata
+    if meta is None:
+        return (listed.name, f"not installed ({listed.path.name})", "", "", "", "", "")
+    metrics = " ".join(f"{key} {value:.3f}" for key, value in meta.val_metrics.items())
+    return (listed.name, meta.data, meta.precision, f"{meta.dt:g} s",
+            f"{meta.t_pred * meta.dt:g} s", metrics or "-",
+            f"{listed.path.stat().st_size / 1e6:.2f} MB")
 
 
 def _plot(path: Path, table: TrackTable, tally: _Tally, predictor: Predictor, at_given: bool,

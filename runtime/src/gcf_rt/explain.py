@@ -27,7 +27,6 @@ from gcf_rt.scene import Scenes, build_scenes
 from gcf_rt.spec import SceneSpec
 from gcf_rt.tracks import TrackTable, grid_step, resample
 
-SHIPPED_ATTENTION_MODEL = "gcf_synth_attn.onnx"
 EXPLANATION_JSON = "explanation.json"
 NO_ATTENTION = ("model has no attention outputs; export one with "
                 "`gcf export --ckpt best.pt --with-attention --out model_attn.onnx`")

@@ -12,6 +12,7 @@ agent that drops out therefore delays the output by at most about one model step
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -54,19 +55,20 @@ class _AgentTrack:
 class OnlinePredictor:
     """Feed frames with `update`; get predictions at each newly completed grid step.
 
+    ``predictor``: a `Predictor`, or the model file or registered name to open one over.
     ``forget_after_s``: agents unseen this long are dropped from memory (it must exceed the gap
     limit, or an agent the batch path still interpolates across would be forgotten).
     """
 
-    def __init__(self, predictor: Predictor, forget_after_s: float = 2.0,
+    def __init__(self, predictor: Predictor | str | Path, forget_after_s: float = 2.0,
                  top_k: int | None = None) -> None:
-        self.predictor = predictor
-        self.spec = predictor.metadata.spec
+        self.predictor = predictor if isinstance(predictor, Predictor) else Predictor(predictor)
+        self.spec = self.predictor.metadata.spec
         if not is_gap(forget_after_s, self.spec.dt):
             raise GcfError(f"forget_after_s={forget_after_s:g} must exceed the gap limit of the "
                            f"{self.spec.dt:g} s model step")
         self.forget_after_s = forget_after_s
-        predictor.resolve_top_k(top_k)  # refused now, not at the first prediction
+        self.predictor.resolve_top_k(top_k)  # refused now, not at the first prediction
         self.top_k = top_k
         self._agents: dict[str, _AgentTrack] = {}
         self._t_now = -np.inf

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -13,13 +12,13 @@ from gcf_rt.contract import (NEIGHBOR_OBS, OUTPUT_NAMES, TARGET_OBS, check_top_k
 from gcf_rt.errors import GcfError
 from gcf_rt.explain import Explanation, explain
 from gcf_rt.finite import quiet_overflow, require_distribution, require_finite
+from gcf_rt.registry import resolve_model
 from gcf_rt.results import Prediction, TensorInfo, TrackPrediction, TrackStream
 from gcf_rt.scene import Scenes, build_scenes, empty_scenes, normalize
 from gcf_rt.session import DEFAULT_ARENA, DEFAULT_PROVIDERS, Arena, open_model, run_options
 from gcf_rt.track_pipeline import short_history_agents, step_blocks
 from gcf_rt.tracks import GridTracks, TrackTable, grid_step, resample
 
-SHIPPED_MODEL = "gcf_synth.onnx"
 # Scenes per block and per session run. onnxruntime's arena grows ~0.8 MB per scene of one run,
 # so 64 keeps a run near 50 MB (256 needed 200 MB) at the same throughput; the C++ Options
 # default is the same, so both runtimes feed onnxruntime the same batches.
@@ -29,7 +28,9 @@ DEFAULT_MAX_BATCH = 64
 class Predictor:
     """A gcf ONNX export ready to predict, world frame in and out.
 
-    Holds one onnxruntime session and the model's metadata, both fixed after loading, so one
+    ``model`` is an ONNX file or a registered name (`gcf_rt.registry`: ``"highway"``,
+    ``"pedestrian"``, ``"highway-int8"``...); None is the default ``"highway"``. Holds one
+    onnxruntime session and the model's metadata, both fixed after loading, so one
     instance serves concurrent `predict` calls from several threads.
     """
 
@@ -40,15 +41,9 @@ class Predictor:
             raise GcfError(f"max_batch must be at least 1, got {max_batch}")
         self.max_batch = max_batch
         self._run_options = run_options(arena)
-        if model is None:
-            with resources.as_file(resources.files("gcf_rt") / "models" / SHIPPED_MODEL) as path:
-                self.model_path = str(path)
-                self.metadata, self._session, run_limit = open_model(path, threads, providers,
-                                                                     arena)
-        else:
-            self.model_path = str(model)
-            self.metadata, self._session, run_limit = open_model(Path(model), threads, providers,
-                                                                 arena)
+        path = resolve_model(model)
+        self.model_path = str(path)
+        self.metadata, self._session, run_limit = open_model(path, threads, providers, arena)
         self._run_batch = run_limit or max_batch  # scenes per session run
 
     @property
