@@ -109,6 +109,9 @@ def predict(
         help="Output file, .csv or .json (default: CSV on stdout).")] = None,
     plot: Annotated[Optional[Path], typer.Option(
         help="Also draw one time (--at, or the busiest) to this image file.")] = None,
+    agent: Annotated[Optional[str], typer.Option(
+        help="With --plot: zoom to this agent (id as written in the track file), drawn at a time "
+             "it is predicted (--at, or its busiest).")] = None,
 ) -> None:
     """Predict every agent with enough history; write one CSV row per predicted point."""
     with _bad_input_exits():
@@ -118,10 +121,12 @@ def predict(
         if plot is not None:
             from gcf_rt.plot import check_plot_path
             check_plot_path(plot, *inputs, *([] if out is None else [out]))
+        elif agent is not None:
+            raise GcfError("--agent chooses what --plot draws; give --plot too", field="agent")
         predictor = Predictor(inputs[1], threads)
         table = read_tracks_csv(tracks, ColumnMap(time_col, id_col, x_col, y_col),
                                 time_unit=time_unit)
-        tally = _Tally()
+        tally = _Tally(None if agent is None else table.agent_code(agent))
         with _time_column_noted(table, time_col, time_unit):
             stream = predictor.stream_tracks(table, None if at is None else at * time_unit,
                                              top_k, dt_in=dt_in)
@@ -137,9 +142,11 @@ def predict(
 
 class _Tally:
     """What the summary and the plot need, gathered block by block (predictions are not kept):
-    counts, and the predictions at the busiest step so far (the latest of equals)."""
+    counts, and the predictions at the busiest step so far (the latest of equals) among the
+    steps that predict agent code ``focus`` (any step when None)."""
 
-    def __init__(self) -> None:
+    def __init__(self, focus: int | None) -> None:
+        self.focus = focus
         self.scenes = 0
         self.agents: set[int] = set()
         self.steps: set[int] = set()
@@ -150,8 +157,10 @@ class _Tally:
         self.agents.update(block.agent.tolist())
         self.steps.update(block.step.tolist())
         steps, counts = np.unique(block.step, return_counts=True)
+        focused = set(block.step[block.agent == self.focus].tolist())
         for step, count in zip(steps.tolist(), counts.tolist()):
-            if self.busiest is None or count >= len(self.busiest):
+            if (self.focus is None or step in focused) and (self.busiest is None
+                                                             or count >= len(self.busiest)):
                 self.busiest = block.take(block.step == step)
 
 
@@ -254,13 +263,19 @@ def _plot(path: Path, table: TrackTable, tally: _Tally, predictor: Predictor, at
     from gcf_rt.plot import plot_step
 
     if tally.busiest is None:
+        if tally.focus is not None:
+            raise GcfError(f"agent {table.agent_names[tally.focus]!r} is not predicted "
+                           f"{'then' if at_given else 'at any time'}, so there is nothing to "
+                           "zoom to", field="agent")
         raise GcfError("nothing was predicted, so there is nothing to plot", path=str(path))
     step = int(tally.busiest.step[0])
     history_s = (predictor.metadata.t_obs - 1) * predictor.metadata.dt
-    plot_step(path, table, tally.busiest, step, history_s, time_unit)
+    plot_step(path, table, tally.busiest, step, history_s, time_unit, tally.focus)
     if not at_given:
-        typer.echo(f"gcf-rt: plotted t0 = {step * predictor.metadata.dt / time_unit:g}, the time "
-                   "with the most predicted agents (choose another with --at)", err=True)
+        among = ("" if tally.focus is None
+                 else f" of those predicting {table.agent_names[tally.focus]!r}")
+        typer.echo(f"gcf-rt: plotted t0 = {step * predictor.metadata.dt / time_unit:g}, the time"
+                   f"{among} with the most predicted agents (choose another with --at)", err=True)
 
 
 def _summary(table: TrackTable, tally: _Tally, skipped: tuple[str, ...], predictor: Predictor,

@@ -31,7 +31,6 @@ EXPLANATION_JSON = "explanation.json"
 NO_ATTENTION = ("model has no attention outputs; export one with "
                 "`gcf export --ckpt best.pt --with-attention --out model_attn.onnx`")
 _OUTPUT_NAME = re.compile(rf"{ATTENTION_PREFIX}({ENCODER}|{DECODER})(\d+)_(\w+)")
-_LISTED_IDS = 8  # agent ids named in a "not in the tracks" message before "..."
 
 
 @dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly
@@ -176,18 +175,13 @@ def agent_scene(tracks: TrackTable, spec: SceneSpec, agent_id: str, at: float, *
                 dt_in: float | None = None) -> Scenes:
     """The scene of ``agent_id`` whose last observation is at ``at`` (seconds, on the model grid),
     built exactly as `Predictor.predict_tracks` builds it."""
-    codes = np.flatnonzero(tracks.agent_names == agent_id)
-    if codes.size == 0:
-        names = [str(name) for name in tracks.agent_names]
-        shown = ", ".join(names[:_LISTED_IDS]) + (", ..." if len(names) > _LISTED_IDS else "")
-        raise GcfError(f"agent {agent_id!r} is not in {tracks.source} ({len(names)} agents: "
-                       f"{shown})")
+    code = tracks.agent_code(agent_id)
     grid = resample(tracks, spec.dt, dt_in=dt_in)
     step = grid_step(at, spec.dt)
     scenes = build_scenes(grid, spec, steps=np.array([step]))
-    rows = np.flatnonzero(scenes.agent == codes[0])
+    rows = np.flatnonzero(scenes.agent == code)
     if rows.size == 0:
-        raise GcfError(_no_history_reason(grid.start, grid.end, grid.agent == codes[0], step,
+        raise GcfError(_no_history_reason(grid.start, grid.end, grid.agent == code, step,
                                           spec, agent_id), field="at")
     return scenes.take(rows)
 

@@ -30,6 +30,7 @@ _GRID_EPS = 1e-6
 # model step down to 1 ms (2**52 ms is 4.5e12 s), in both runtimes.
 MAX_TIME_S = 1e12
 _MAX_GRID_STEP = 2.0 ** 52
+_LISTED_IDS = 8  # agent ids named in a "not in the tracks" message before "..."
 # What no number cell holds: anything but printable ASCII (its whitespace is stripped first).
 _NOT_NUMERIC = re.compile("[^\x20-\x7e]")
 
@@ -59,6 +60,16 @@ class TrackTable:
         """Row indices by agent, then time (ties in row order): sorted once, shared by duplicate
         detection, the median interval and resampling."""
         return np.lexsort((self.time, self.agent))
+
+    def agent_code(self, agent_id: str) -> int:
+        """The code of the agent written ``agent_id`` in the source, else GcfError."""
+        codes = np.flatnonzero(self.agent_names == agent_id)
+        if codes.size == 0:
+            names = [str(name) for name in self.agent_names]
+            shown = ", ".join(names[:_LISTED_IDS]) + (", ..." if len(names) > _LISTED_IDS else "")
+            raise GcfError(f"agent {agent_id!r} is not in {self.source} ({len(names)} agents: "
+                           f"{shown})")
+        return int(codes[0])
 
     def median_interval(self) -> float | None:
         """The median positive sampling interval within agents, in seconds (None if unknowable)."""
