@@ -48,6 +48,21 @@ def test_top_k_above_k_is_rejected():
         load_config(CONFIGS / "synth.toml", ["model.top_k=200"])
 
 
+@pytest.mark.parametrize("preset, overrides, agent_type", [
+    ("synth", [], "vehicle"), ("zara1", [], "pedestrian"),
+    ("synth", ["data.source=csv"], "unknown"),
+    ("synth", ["data.source=csv", "data.agent_type=cyclist"], "cyclist"),
+    ("pedestrian", ["data.agent_type=wheelchair"], "wheelchair")])
+def test_agent_type_defaults_to_the_source_and_can_be_set(preset, overrides, agent_type):
+    assert load_config(CONFIGS / f"{preset}.toml", overrides).data.resolved_agent_type == agent_type
+
+
+@pytest.mark.parametrize("value", ['""', "3"])
+def test_agent_type_must_be_a_word(value):
+    with pytest.raises(GcfError, match="data.agent_type=.* must be a non-empty string"):
+        load_config(None, [f"data.agent_type={value}"])
+
+
 def test_track_columns_are_one_table():
     config = load_config(CONFIGS / "synth.toml", ["data.columns.time=frame", "data.columns.x=px"])
     assert config.data.columns == ColumnMap(time="frame", x="px")

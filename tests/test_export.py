@@ -67,6 +67,7 @@ def test_metadata_is_complete_and_json(exported, smoke_run):
     assert meta.spec == ckpt.spec and meta.top_k == 5 and meta.k_modes == 10
     assert meta.variant == "gcf" and meta.checkpoint_sha256 == ckpt.sha256
     assert set(meta.val_metrics) == {"minADE", "minFDE"}
+    assert meta.agent_type == "vehicle"  # the smoke preset's synthetic source
 
 
 def test_built_in_verification_covers_the_edge_cases(exported):

@@ -192,10 +192,12 @@ ModelMetadata ModelMetadata::from_props(const std::map<std::string, std::string>
     m.target_as_neighbor = read.flag("target_as_neighbor");
     m.variant = read.text("variant");
     m.data = read.text("data");
+    m.agent_type = read.text("agent_type");
     m.package_version = read.text("package_version");
     m.checkpoint_sha256 = read.text("checkpoint_sha256");
     m.with_attention = read.flag("with_attention");
     m.precision = read.text("precision");
+    m.temperature = read.number("temperature");
     m.val_metrics_json = read.object("val_metrics");
     m.convention = read.text("convention");
     m.convention_version = read.integer("convention_version");
@@ -220,6 +222,11 @@ ModelMetadata ModelMetadata::from_props(const std::map<std::string, std::string>
     }
     if (std::find(std::begin(kVariants), std::end(kVariants), m.variant) == std::end(kVariants)) {
         throw Error("unknown variant " + detail::py_repr(m.variant), source);
+    }
+    if (!(std::isfinite(m.temperature) && m.temperature > 0)) {
+        throw Error("temperature=" + detail::py_str(m.temperature) +
+                        " must be a positive finite number",
+                    source);
     }
     if (m.top_k < 1 || m.top_k > m.k_modes) {
         throw Error("top_k=" + std::to_string(m.top_k) +

@@ -298,28 +298,45 @@ TEST(metadata_parsing_refuses_foreign_models) {
                                              {"gcf.target_as_neighbor", "true"},
                                              {"gcf.variant", "\"gcf\""},
                                              {"gcf.data", "\"eth\""},
+                                             {"gcf.agent_type", "\"pedestrian\""},
                                              {"gcf.package_version", "\"0.1.0\""},
                                              {"gcf.checkpoint_sha256", "\"ab\""},
                                              {"gcf.with_attention", "false"},
                                              {"gcf.precision", "\"fp32\""},
+                                             {"gcf.temperature", "1.5"},
                                              {"gcf.val_metrics", "{\"ade\": 1}"},
                                              {"gcf.convention", "\"gcf-target-frame\""},
                                              {"gcf.convention_version", "1"},
                                              {"gcf.stationary_eps", "0.001"},
-                                             {"gcf.schema_version", "1"}};
+                                             {"gcf.schema_version", "2"}};
     const ModelMetadata m = ModelMetadata::from_props(props, "m.onnx");
     CHECK(m.t_obs == 8 && m.top_k == 6 && m.variant == "gcf" && m.spec().n_max == 32);
+    CHECK(m.agent_type == "pedestrian" && m.temperature == 1.5);
     const auto with = [&](const std::string& key, const std::string& value) {
         auto copy = props;
         copy[key] = value;
         return copy;
     };
-    auto missing = props;
-    missing.erase("gcf.dt");
-    CHECK_THROWS(ModelMetadata::from_props(missing, "m.onnx"),
-                 "m.onnx: metadata key 'gcf.dt' is missing");
-    CHECK_THROWS(ModelMetadata::from_props(with("gcf.schema_version", "2"), "m"),
-                 "metadata schema 2 is not the supported 1");
+    for (const char* key : {"dt", "agent_type", "temperature"}) {
+        auto missing = props;
+        missing.erase(kMetadataPrefix + std::string(key));
+        CHECK_THROWS(ModelMetadata::from_props(missing, "m.onnx"),
+                     "m.onnx: metadata key 'gcf." + std::string(key) + "' is missing");
+    }
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.schema_version", "1"), "m"),
+                 "metadata schema 1 is not the supported 2");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.temperature", "0"), "m"),
+                 "m: temperature=0.0 must be a positive finite number");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.temperature", "-2.5"), "m"),
+                 "temperature=-2.5 must be");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.temperature", "NaN"), "m"),
+                 "temperature=nan must be");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.temperature", "Infinity"), "m"),
+                 "temperature=inf must be");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.temperature", "\"1\""), "m"),
+                 "metadata key 'gcf.temperature' is not JSON a number");
+    CHECK_THROWS(ModelMetadata::from_props(with("gcf.agent_type", "3"), "m"),
+                 "metadata key 'gcf.agent_type' is not JSON a string");
     CHECK_THROWS(ModelMetadata::from_props(with("gcf.convention", "\"other\""), "m"),
                  "normalization convention other v1");
     CHECK_THROWS(ModelMetadata::from_props(with("gcf.convention_version", "2"), "m"),

@@ -247,8 +247,12 @@ TEST(models_with_wrong_metadata_are_refused) {
                  "metadata key 'gcf.dt' is missing; this is not a gcf export");
     CHECK_THROWS(Predictor(with_props("no_tobs.onnx", edit("gcf.t_obs", std::nullopt))),
                  "'gcf.t_obs' is missing");
-    CHECK_THROWS(Predictor(with_props("schema.onnx", edit("gcf.schema_version", "2"))),
-                 "metadata schema 2 is not the supported 1");
+    CHECK_THROWS(Predictor(with_props("schema.onnx", edit("gcf.schema_version", "1"))),
+                 "metadata schema 1 is not the supported 2");
+    CHECK_THROWS(Predictor(with_props("no_temp.onnx", edit("gcf.temperature", std::nullopt))),
+                 "'gcf.temperature' is missing");
+    CHECK_THROWS(Predictor(with_props("temp.onnx", edit("gcf.temperature", "-1"))),
+                 "temperature=-1.0 must be a positive finite number");
     CHECK_THROWS(Predictor(with_props("conv.onnx", edit("gcf.convention", "\"world-frame\""))),
                  "normalization convention world-frame");
     CHECK_THROWS(Predictor(with_props("eps.onnx", edit("gcf.stationary_eps", "0.1"))),

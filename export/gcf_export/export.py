@@ -42,6 +42,7 @@ def metadata_for(ckpt: Checkpoint, top_k: int, n_max: int, with_attention: bool
     return ModelMetadata.for_spec(
         replace(ckpt.spec, n_max=n_max), k_modes=ckpt.config.model.k_modes, top_k=top_k,
         variant=ckpt.config.model.variant, data=ckpt.config.data.name,
+        agent_type=ckpt.config.data.resolved_agent_type,
         package_version=__version__, checkpoint_sha256=ckpt.sha256,
         with_attention=with_attention,
         val_metrics={k: float(v) for k, v in ckpt.val_metrics.items()})

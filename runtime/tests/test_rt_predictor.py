@@ -181,8 +181,10 @@ def test_off_grid_time_is_refused(predictor, sample_window):
     (lambda props: {}, "is missing"),
     (lambda props: {k: v for k, v in props.items() if k != "gcf.dt"}, "'gcf.dt' is missing"),
     (lambda props: {**props, "gcf.convention_version": "99"}, "convention"),
-    (lambda props: {**props, "gcf.schema_version": "99"}, "schema"),
-], ids=["no-metadata", "missing-key", "other-convention", "other-schema"])
+    (lambda props: {**props, "gcf.schema_version": "1"}, "schema 1 is not the supported 2"),
+    (lambda props: {k: v for k, v in props.items() if k != "gcf.temperature"},
+     "'gcf.temperature' is missing"),
+], ids=["no-metadata", "missing-key", "other-convention", "other-schema", "no-temperature"])
 def test_models_without_gcf_metadata_are_refused(model_path, tmp_path, edit, message):
     bad = copy_with_metadata(model_path, tmp_path / "bad.onnx", edit(model_props(model_path)))
     with pytest.raises(GcfError, match=message) as err:

@@ -183,6 +183,11 @@ def test_a_closed_pipe_ends_quietly(sample_window_csv):
     ("schema_version", '"1"', "'gcf.schema_version' is not JSON an integer"),
     ("t_pred", "1000000000", "'gcf.t_pred' is out of range"),
     ("n_max", "100000", "'gcf.n_max' is out of range"),
+    ("temperature", "0", "temperature=0.0 must be a positive finite number"),
+    ("temperature", "-1e-3", "temperature=-0.001 must be"), ("temperature", "NaN", "=nan must"),
+    ("temperature", "Infinity", "temperature=inf must"),
+    ("temperature", '"1.0"', "'gcf.temperature' is not JSON a number"),
+    ("agent_type", "1", "'gcf.agent_type' is not JSON a string"),
 ])
 def test_metadata_of_the_wrong_type_or_size_is_refused(model_path, key, value, message):
     props = {**model_props(model_path), f"gcf.{key}": value}

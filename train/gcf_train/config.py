@@ -18,6 +18,9 @@ from gcf_train.modules.hid import HID_CONTEXT_NORMS
 from gcf_train.modules.mae import MAE_ATTENTION_FORMS
 
 LR_SCHEDULES = ("constant", "cosine", "step")
+# What each source's tracks are; a csv file could hold anything, so it says "unknown" until the
+# config names it (data.agent_type).
+SOURCE_AGENT_TYPES = {"synth": "vehicle", "eth_ucy": "pedestrian", "csv": "unknown"}
 
 
 @dataclass(frozen=True)
@@ -26,6 +29,9 @@ class DataConfig:
 
     source: str = "synth"
     name: str = "synth"
+    # What the agents are ("vehicle", "pedestrian", "cyclist", ...), carried into the export's
+    # metadata; None: the source's (SOURCE_AGENT_TYPES), see `resolved_agent_type`.
+    agent_type: str | None = None
     # eth_ucy: the scene held out for validation and test (leave-one-scene-out); its files live
     # under $GCF_DATA_DIR/eth_ucy/<scene>/.
     held_out_scene: str = "zara1"
@@ -45,6 +51,11 @@ class DataConfig:
     # Keep every n-th last-observation step of the training split (1 = all windows).
     train_stride: int = 1
     eval_stride: int = 1
+
+    @property
+    def resolved_agent_type(self) -> str:
+        """``agent_type``, or the source's when the config leaves it unset."""
+        return self.agent_type or SOURCE_AGENT_TYPES[self.source]
 
 
 @dataclass(frozen=True)
@@ -145,7 +156,10 @@ class RunConfig:
         return asdict(self)
 
     def __post_init__(self) -> None:
-        _check_choice("data.source", self.data.source, ("synth", "eth_ucy", "csv"))
+        _check_choice("data.source", self.data.source, tuple(SOURCE_AGENT_TYPES))
+        agent_type = self.data.agent_type
+        if agent_type is not None and not (isinstance(agent_type, str) and agent_type.strip()):
+            raise GcfError(f"data.agent_type={agent_type!r} must be a non-empty string")
         _check_choice("model.encoder", self.model.encoder, ("standard", "mae"))
         _check_choice("model.decoder", self.model.decoder, ("standard", "hid"))
         _check_choice("model.gate", self.model.gate, ("scalar", "vector"))

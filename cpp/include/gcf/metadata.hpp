@@ -10,7 +10,7 @@
 
 namespace gcf {
 
-inline constexpr int kSchemaVersion = 1;
+inline constexpr int kSchemaVersion = 2;  // 2: agent_type and temperature
 inline constexpr const char* kMetadataPrefix = "gcf.";
 
 struct ModelMetadata {
@@ -24,10 +24,12 @@ struct ModelMetadata {
     bool target_as_neighbor = false;
     std::string variant;
     std::string data;
+    std::string agent_type;  // "vehicle", "pedestrian", ... or "unknown"
     std::string package_version;
     std::string checkpoint_sha256;
     bool with_attention = false;
     std::string precision;         // "fp32", "int8" (dynamic) or "int8-static" (QDQ)
+    double temperature = 1.0;      // applied inside the graph: softmax(score / temperature)
     std::string val_metrics_json;  // an object this runtime carries but does not interpret
     std::string convention;
     int convention_version = 0;
@@ -38,7 +40,8 @@ struct ModelMetadata {
 
     // Parse and check the entries; refuses missing keys, values that are not JSON of the right
     // type, other schema or convention versions, a stationary_eps other than kStationaryEps,
-    // unknown variants and an invalid scene spec. `source` names the model in messages.
+    // unknown variants, a temperature that is not a positive finite number and an invalid
+    // scene spec. `source` names the model in messages.
     static ModelMetadata from_props(const std::map<std::string, std::string>& props,
                                     const std::string& source = "model");
 };

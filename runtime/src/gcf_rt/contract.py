@@ -12,6 +12,7 @@ library and Python reads them with ``json.loads``.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import TYPE_CHECKING, Any, Mapping
 
@@ -94,7 +95,7 @@ class ColumnMap:
 
 
 # --- Model facts in metadata_props. -----------------------------------------------------------
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: agent_type and temperature
 KEY_PREFIX = "gcf."
 # Integers above this are not a trajectory model's; refusing them keeps buffer sizes sane.
 MAX_DIMENSION = 1 << 16
@@ -123,10 +124,13 @@ class ModelMetadata:
     target_as_neighbor: bool
     variant: str
     data: str
+    agent_type: str  # what the training tracks were: "vehicle", "pedestrian", ... or "unknown"
     package_version: str
     checkpoint_sha256: str
     with_attention: bool = False
     precision: str = "fp32"  # "fp32", "int8" (dynamic quantization) or "int8-static" (QDQ)
+    # The graph's probabilities are softmax(score / temperature) over the kept top-k; > 0.
+    temperature: float = 1.0
     val_metrics: dict[str, float] = field(default_factory=dict)
     convention: str = CONVENTION
     convention_version: int = CONVENTION_VERSION
@@ -150,7 +154,8 @@ class ModelMetadata:
     def from_props(cls, props: Mapping[str, str], source: str = "model") -> ModelMetadata:
         """Parse and check the entries, as the C++ reader does: refuse missing keys, values of
         the wrong JSON type or out of range, foreign conventions or schemas, unknown variants,
-        a top-k outside 1..K and an invalid scene spec."""
+        a top-k outside 1..K, a temperature that is not a positive finite number and an invalid
+        scene spec."""
         values = {f.name: _parse_value(props, f.name, f.type, source) for f in fields(cls)}
         if values["schema_version"] != SCHEMA_VERSION:
             raise GcfError(f"metadata schema {values['schema_version']} is not the supported "
@@ -165,6 +170,11 @@ class ModelMetadata:
                            f"runtime's {STATIONARY_EPS}", path=source)
         if values["variant"] not in VARIANTS:
             raise GcfError(f"unknown variant {values['variant']!r}", path=source)
+        if not (math.isfinite(values["temperature"]) and values["temperature"] > 0):
+            # float(): JSON 0 and 0.0 read alike, and the C++ reader words it the same way
+            raise GcfError(f"temperature={float(values['temperature'])} must be a positive "
+                           f"finite number",
+                           path=source)
         metadata = cls(**values)
         try:
             check_top_k(metadata.top_k, metadata.k_modes,
