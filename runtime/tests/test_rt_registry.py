@@ -91,10 +91,12 @@ def test_models_command_shows_metadata_facts():
     done = invoke_cli("models")
     assert done.returncode == 0, done.stderr
     header, *rows = done.stdout.splitlines()
-    assert header.split() == ["name", "data", "precision", "dt", "horizon", "validation", "size"]
+    assert header.split() == ["name", "agents", "data", "precision", "dt", "horizon", "validation",
+                              "size"]
     highway = next(row for row in rows if row.split()[0] == "highway")
     meta = read_metadata(HIGHWAY.path())
-    assert meta.data in highway and f"{meta.t_pred * meta.dt:g} s" in highway
+    assert highway.split()[1:3] == [meta.agent_type, meta.data] == ["vehicle", "synth/mixed"]
+    assert f"{meta.t_pred * meta.dt:g} s" in highway
     assert f"{HIGHWAY.path().stat().st_size / 1e6:.2f} MB" in highway
     for key, value in meta.val_metrics.items():
         assert f"{key} {value:.3f}" in highway

@@ -231,7 +231,8 @@ def info(model: Annotated[Optional[str], typer.Argument(
 def models(paths: Annotated[bool, typer.Option(
         "--paths", help="Print each installed file's absolute path instead (name, twin, path), "
                         "e.g. for the C++ gcf_predict --model.")] = False) -> None:
-    """List the shipped models: name, training data, step, horizon, validation metrics, size."""
+    """List the shipped models: name, agent type, training data, step, horizon, validation
+    metrics, size."""
     with _bad_input_exits():
         if paths:
             for entry in REGISTRY:
@@ -240,20 +241,22 @@ def models(paths: Annotated[bool, typer.Option(
                         typer.echo(f"{entry.name}\t{twin.value}\t{entry.path(twin).resolve()}")
             return
         rows = [_MODEL_COLUMNS] + [_model_row(listed) for listed in list_models()]
-        widths = [max(len(row[i]) for row in rows) for i in range(len(_MODEL_COLUMNS))]
+        # A "not installed" row is a name and one note; it does not widen the columns.
+        widths = [max(len(row[i]) for row in rows if i == 0 or len(row) > 2)
+                  for i in range(len(rows[0]))]
         for row in rows:
             typer.echo("  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
 
 
-_MODEL_COLUMNS = ("name", "data", "precision", "dt", "horizon", "validation", "size")
+_MODEL_COLUMNS = ("name", "agents", "data", "precision", "dt", "horizon", "validation", "size")
 
 
 def _model_row(listed: ListedModel) -> tuple[str, ...]:
     meta = listed.metadata
     if meta is None:
-        return (listed.name, f"not installed ({listed.path.name})", "", "", "", "", "")
+        return (listed.name, f"not installed ({listed.path.name})")
     metrics = " ".join(f"{key} {value:.3f}" for key, value in meta.val_metrics.items())
-    return (listed.name, meta.data, meta.precision, f"{meta.dt:g} s",
+    return (listed.name, meta.agent_type, meta.data, meta.precision, f"{meta.dt:g} s",
             f"{meta.t_pred * meta.dt:g} s", metrics or "-",
             f"{listed.path.stat().st_size / 1e6:.2f} MB")
 
