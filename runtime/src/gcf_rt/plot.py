@@ -75,10 +75,12 @@ def draw_step(tracks: TrackTable, prediction: Prediction, step: int, history_s: 
     recent = (tracks.time >= t0 - history_s - 1e-9) & (tracks.time <= t0 + 1e-9)
     histories = [_history(tracks, recent, prediction.agent[row]) for row in rows]
     shown = min(PLOT_MODES, prediction.trajectories.shape[1])
-    focus_rows = rows if focus is None else rows[prediction.agent[rows] == focus]
-    focus_points = [prediction.trajectories[focus_rows, :shown].reshape(-1, 2)]
-    focus_points += [h for row, h in zip(rows, histories) if row in focus_rows]
-    limits = view_limits(np.vstack(focus_points), min_span=20.0 if focus is None else 40.0)
+    # Indices into rows of the focus agent (one at most), or of every agent for the whole view.
+    in_view = (np.arange(len(rows)) if focus is None
+               else np.flatnonzero(prediction.agent[rows] == focus))
+    limits = view_limits(np.vstack([prediction.trajectories[rows[in_view], :shown].reshape(-1, 2),
+                                    *(histories[i] for i in in_view)]),
+                         min_span=20.0 if focus is None else 40.0)
     figure = Figure(figsize=figure_size(limits), dpi=120)
     axes = figure.add_subplot()
     for code in np.unique(tracks.agent[recent]):
@@ -104,7 +106,7 @@ def draw_step(tracks: TrackTable, prediction: Prediction, step: int, history_s: 
     axes.set_xlabel("x [m]")
     axes.set_ylabel("y [m]")
     names = [str(prediction.agent_names[prediction.agent[row]]) for row in rows]
-    focused = np.flatnonzero(prediction.agent[rows] == focus) if focus is not None else []
+    focused = [] if focus is None else in_view.tolist()
     # Labels in priority order, placed greedily: the focus agent, its modes' ends, the others.
     labels = [(starts[i], names[i], True) for i in focused]
     labels += [(prediction.trajectories[rows[i], mode, -1],
