@@ -12,7 +12,6 @@ import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import asdict
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -20,10 +19,11 @@ import numpy as np
 import typer
 
 from gcf_rt.errors import GcfError, one_line
-from gcf_rt.explain import (EXPLANATION_JSON, SHIPPED_ATTENTION_MODEL, agent_scene,
-                            require_attention, write_explanation_json)
+from gcf_rt.explain import EXPLANATION_JSON, agent_scene, require_attention, write_explanation_json
 from gcf_rt.output import PredictionWriter, check_output_path
 from gcf_rt.predictor import Predictor
+from gcf_rt.registry import (DEFAULT_MODEL, REGISTRY, ListedModel, Twin, list_models, model_names,
+                             resolve_model)
 from gcf_rt.results import Prediction
 from gcf_rt.tracks import ColumnMap, TrackTable, read_tracks_csv
 
@@ -37,8 +37,12 @@ _COLUMNS = ColumnMap()  # the column options' defaults
 
 TracksArgument = Annotated[Path, typer.Argument(
     help="Track file: one row per (time, agent) sample.")]
-ModelOption = Annotated[Optional[Path], typer.Option(
-    "--model", help="ONNX export to use (default: the model shipped with gcf-rt).")]
+_NAMES = ", ".join(model_names())
+ModelOption = Annotated[Optional[str], typer.Option(
+    "--model", help=f"ONNX export, or a shipped model's name ({_NAMES}; see `gcf-rt models`; "
+                    f"default {DEFAULT_MODEL}).")]
+ThreadsOption = Annotated[Optional[int], typer.Option(
+    help="onnxruntime intra-op threads, 1..the cores here (default: onnxruntime's choice).")]
 TimeColOption = Annotated[str, typer.Option(help="Time column.")]
 IdColOption = Annotated[str, typer.Option(help="Agent id column.")]
 XColOption = Annotated[str, typer.Option(help="x column (metres).")]
@@ -90,6 +94,7 @@ def _time_column_noted(table: TrackTable, time_col: str, time_unit: float) -> It
 def predict(
     tracks: TracksArgument,
     model: ModelOption = None,
+    threads: ThreadsOption = None,
     time_col: TimeColOption = _COLUMNS.time,
     id_col: IdColOption = _COLUMNS.agent,
     x_col: XColOption = _COLUMNS.x,
@@ -104,19 +109,24 @@ def predict(
         help="Output file, .csv or .json (default: CSV on stdout).")] = None,
     plot: Annotated[Optional[Path], typer.Option(
         help="Also draw one time (--at, or the busiest) to this image file.")] = None,
+    agent: Annotated[Optional[str], typer.Option(
+        help="With --plot: zoom to this agent (id as written in the track file), drawn at a time "
+             "it is predicted (--at, or its busiest).")] = None,
 ) -> None:
     """Predict every agent with enough history; write one CSV row per predicted point."""
     with _bad_input_exits():
-        inputs = [tracks] if model is None else [tracks, model]
+        inputs = [tracks, resolve_model(model)]
         if out is not None:
             check_output_path(out, *inputs)
         if plot is not None:
             from gcf_rt.plot import check_plot_path
             check_plot_path(plot, *inputs, *([] if out is None else [out]))
-        predictor = Predictor(model)
+        elif agent is not None:
+            raise GcfError("--agent chooses what --plot draws; give --plot too", field="agent")
+        predictor = Predictor(inputs[1], threads)
         table = read_tracks_csv(tracks, ColumnMap(time_col, id_col, x_col, y_col),
                                 time_unit=time_unit)
-        tally = _Tally()
+        tally = _Tally(None if agent is None else table.agent_code(agent))
         with _time_column_noted(table, time_col, time_unit):
             stream = predictor.stream_tracks(table, None if at is None else at * time_unit,
                                              top_k, dt_in=dt_in)
@@ -132,9 +142,11 @@ def predict(
 
 class _Tally:
     """What the summary and the plot need, gathered block by block (predictions are not kept):
-    counts, and the predictions at the busiest step so far (the latest of equals)."""
+    counts, and the predictions at the busiest step so far (the latest of equals) among the
+    steps that predict agent code ``focus`` (any step when None)."""
 
-    def __init__(self) -> None:
+    def __init__(self, focus: int | None) -> None:
+        self.focus = focus
         self.scenes = 0
         self.agents: set[int] = set()
         self.steps: set[int] = set()
@@ -145,8 +157,10 @@ class _Tally:
         self.agents.update(block.agent.tolist())
         self.steps.update(block.step.tolist())
         steps, counts = np.unique(block.step, return_counts=True)
+        focused = set(block.step[block.agent == self.focus].tolist())
         for step, count in zip(steps.tolist(), counts.tolist()):
-            if self.busiest is None or count >= len(self.busiest):
+            if (self.focus is None or step in focused) and (self.busiest is None
+                                                             or count >= len(self.busiest)):
                 self.busiest = block.take(block.step == step)
 
 
@@ -158,9 +172,11 @@ def explain(
         help="Time of the target's last observation (time-column units, on the model grid).")],
     out: Annotated[Path, typer.Option(
         help="Folder for the figures and explanation.json (made if missing).")],
-    model: Annotated[Optional[Path], typer.Option(
-        "--model", help="ONNX export with attention outputs (gcf export --with-attention; "
-                        f"default: the shipped {SHIPPED_ATTENTION_MODEL}).")] = None,
+    model: Annotated[Optional[str], typer.Option(
+        "--model", help="ONNX export with attention outputs (gcf export --with-attention), or a "
+                        f"shipped model's name, whose attention twin is used ({_NAMES}; default "
+                        f"{DEFAULT_MODEL}).")] = None,
+    threads: ThreadsOption = None,
     time_col: TimeColOption = _COLUMNS.time,
     id_col: IdColOption = _COLUMNS.agent,
     x_col: XColOption = _COLUMNS.x,
@@ -175,7 +191,7 @@ def explain(
         from gcf_rt.plot import require_matplotlib
 
         require_matplotlib()
-        predictor = _attention_predictor(model)
+        predictor = Predictor(resolve_model(model, attention=True), threads)
         require_attention(predictor)
         table = read_tracks_csv(tracks, ColumnMap(time_col, id_col, x_col, y_col),
                                 time_unit=time_unit)
@@ -195,8 +211,9 @@ def explain(
 
 
 @app.command()
-def info(model: Annotated[Optional[Path], typer.Argument(
-        help="ONNX export (default: the model shipped with gcf-rt).")] = None) -> None:
+def info(model: Annotated[Optional[str], typer.Argument(
+        help=f"ONNX export, or a shipped model's name ({_NAMES}; default "
+             f"{DEFAULT_MODEL}).")] = None) -> None:
     """Print a model's metadata and its input/output names, shapes and types."""
     with _bad_input_exits():
         predictor = Predictor(model)
@@ -210,12 +227,38 @@ def info(model: Annotated[Optional[Path], typer.Argument(
                 typer.echo(f"  {tensor.name}: {tensor.dtype} [{shape}]")
 
 
-def _attention_predictor(model: Path | None) -> Predictor:
-    """The given model, or the attention export shipped with gcf-rt."""
-    if model is not None:
-        return Predictor(model)
-    with resources.as_file(resources.files("gcf_rt") / "models" / SHIPPED_ATTENTION_MODEL) as path:
-        return Predictor(path)
+@app.command()
+def models(paths: Annotated[bool, typer.Option(
+        "--paths", help="Print each installed file's absolute path instead (name, twin, path), "
+                        "e.g. for the C++ gcf_predict --model.")] = False) -> None:
+    """List the shipped models: name, agent type, training data, step, horizon, validation
+    metrics, size."""
+    with _bad_input_exits():
+        if paths:
+            for entry in REGISTRY:
+                for twin in Twin:
+                    if entry.path(twin).is_file():
+                        typer.echo(f"{entry.name}\t{twin.value}\t{entry.path(twin).resolve()}")
+            return
+        rows = [_MODEL_COLUMNS] + [_model_row(listed) for listed in list_models()]
+        # A "not installed" row is a name and one note; it does not widen the columns.
+        widths = [max(len(row[i]) for row in rows if i == 0 or len(row) > 2)
+                  for i in range(len(rows[0]))]
+        for row in rows:
+            typer.echo("  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
+
+
+_MODEL_COLUMNS = ("name", "agents", "data", "precision", "dt", "horizon", "validation", "size")
+
+
+def _model_row(listed: ListedModel) -> tuple[str, ...]:
+    meta = listed.metadata
+    if meta is None:
+        return (listed.name, f"not installed ({listed.path.name})")
+    metrics = " ".join(f"{key} {value:.3f}" for key, value in meta.val_metrics.items())
+    return (listed.name, meta.agent_type, meta.data, meta.precision, f"{meta.dt:g} s",
+            f"{meta.t_pred * meta.dt:g} s", metrics or "-",
+            f"{listed.path.stat().st_size / 1e6:.2f} MB")
 
 
 def _plot(path: Path, table: TrackTable, tally: _Tally, predictor: Predictor, at_given: bool,
@@ -223,13 +266,19 @@ def _plot(path: Path, table: TrackTable, tally: _Tally, predictor: Predictor, at
     from gcf_rt.plot import plot_step
 
     if tally.busiest is None:
+        if tally.focus is not None:
+            raise GcfError(f"agent {table.agent_names[tally.focus]!r} is not predicted "
+                           f"{'then' if at_given else 'at any time'}, so there is nothing to "
+                           "zoom to", field="agent")
         raise GcfError("nothing was predicted, so there is nothing to plot", path=str(path))
     step = int(tally.busiest.step[0])
     history_s = (predictor.metadata.t_obs - 1) * predictor.metadata.dt
-    plot_step(path, table, tally.busiest, step, history_s, time_unit)
+    plot_step(path, table, tally.busiest, step, history_s, time_unit, tally.focus)
     if not at_given:
-        typer.echo(f"gcf-rt: plotted t0 = {step * predictor.metadata.dt / time_unit:g}, the time "
-                   "with the most predicted agents (choose another with --at)", err=True)
+        among = ("" if tally.focus is None
+                 else f" of those predicting {table.agent_names[tally.focus]!r}")
+        typer.echo(f"gcf-rt: plotted t0 = {step * predictor.metadata.dt / time_unit:g}, the time"
+                   f"{among} with the most predicted agents (choose another with --at)", err=True)
 
 
 def _summary(table: TrackTable, tally: _Tally, skipped: tuple[str, ...], predictor: Predictor,
