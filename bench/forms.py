@@ -16,7 +16,10 @@ import json
 from pathlib import Path
 from typing import NamedTuple
 
+import torch
+
 import runner
+from gcf_train.distributed import native_bf16
 from runner import ROOT
 
 RESULTS = ROOT / "bench" / "results" / "forms"
@@ -34,7 +37,8 @@ RECIPE = ["train.lr_schedule=cosine", "train.warmup_epochs=1", "train.patience=0
 MAE_FORMS = ("literal", "dot")
 HID_NORMS = ("none", "layernorm")
 # The form each preset takes (README, "Choices"), trained once more under bf16 autocast: bf16
-# becomes a preset's precision only where its validation minFDE is no worse.
+# becomes a preset's precision only where its validation minFDE is no worse. Only on a CPU with
+# native bf16: elsewhere autocast is emulated (an epoch took over 10 minutes on AVX2).
 CHOSEN = {"synth": ("dot", "layernorm"), "univ": ("literal", "layernorm"),
           "zara2": ("literal", "layernorm")}
 
@@ -54,6 +58,8 @@ class FormRun(NamedTuple):
 def plan() -> list[FormRun]:
     """The fast data sets first, the 2x2 forms within each; then the bf16 check."""
     forms = [FormRun(data, mae, hid) for data in BUDGET for mae in MAE_FORMS for hid in HID_NORMS]
+    if not native_bf16(torch.device("cpu")):
+        return forms
     return forms + [FormRun(data, *form, "bf16") for data, form in CHOSEN.items()]
 
 

@@ -137,16 +137,16 @@ def ort_session(path: Path, threads: int, *, level=ort.GraphOptimizationLevel.OR
     return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
 
 
-def run_cpp(model: Path, batch: int, threads: int) -> dict | None:
+def run_cpp(model: Path, batch: int, threads: int, arena: Arena = Arena.ON) -> dict | None:
     """C++ `gcf::Predictor` end to end and its Run alone, from the CMake-built gcf_bench (as
     `make test-cpp` builds it); None when it has not been built. Spinning on, as in onnxruntime's
     Python default, so that both runtimes are measured alike."""
     if not CPP_BENCH.is_file():
         return None
-    iterations = {1: 400, 16: 200, 64: 100, 256: 50}[batch]
+    iterations = {1: 400, 16: 200, 64: 100, 256: 40}[batch]
     raw = subprocess.run([str(CPP_BENCH), "--model", str(model), "--batch", str(batch),
-                          "--iterations", str(iterations), "--warmup", "20", "--agents", "25",
-                          "--intra-threads", str(threads), "--spin"],
+                          "--iterations", str(iterations), "--warmup", "10", "--agents", "25",
+                          "--intra-threads", str(threads), "--spin", "--arena", arena.value],
                          capture_output=True, text=True, check=True).stdout
     result = json.loads(raw)
     as_stats = lambda p: {"p50_ms": p["p50"], "p90_ms": p["p90"], "p99_ms": p["p99"],  # noqa: E731
@@ -285,7 +285,7 @@ def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None
             norm = normalize(predictors["fp32"].scenes_from_arrays(targets, candidates))
             feeds = model_feed(norm)
             tensors = tuple(torch.from_numpy(feeds[k]) for k in feeds)
-            min_iters = 50
+            min_iters = 50 if batch <= 64 else 25  # batch 256 runs take 0.1-0.8 s each
 
             def record(path: str, stats: dict | None) -> None:
                 if stats is None:
@@ -303,6 +303,9 @@ def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None
                 record(f"gcf_rt e2e fp32 arena={arena.value}",
                        time_calls(lambda: predictor.predict(targets, candidates), budget_s,
                                   min_iters))
+                cpp = run_cpp(m["fp32"], batch, threads, arena)
+                if cpp is not None:
+                    record(f"cpp e2e fp32 arena={arena.value}", cpp["predict"])
             for precision in PRECISIONS:
                 session, predictor = sessions[precision], predictors[precision]
                 record(f"ort run {precision}", time_calls(lambda: session.run(None, feeds),

@@ -110,21 +110,37 @@ def test_single_process_wrap_keeps_the_model_on_its_device():
     assert dist.init_world("gloo", torch.device("cpu")) == dist.World()
 
 
-def test_bf16_run_with_a_schedule_and_early_stopping(tmp_path):
-    """bf16 autocast trains to a finite loss; the logged rate follows the cosine schedule; a
-    learning rate too small to move any weight never improves on epoch 1, so patience 1 stops
-    the run after epoch 2 of 5."""
-    overrides = ["train.epochs=5", "train.precision=bf16", "train.lr=1e-12",
-                 "train.lr_schedule=cosine", "train.patience=1", "model.mae_attention=dot",
+def test_native_bf16_is_read_from_the_cpu_flags(tmp_path):
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("flags\t\t: fpu sse2 avx2 fma\n")
+    assert not dist.native_bf16(torch.device("cpu"), cpuinfo)
+    cpuinfo.write_text("flags\t\t: fpu avx512f avx512_bf16 amx_tile\n")
+    assert dist.native_bf16(torch.device("cpu"), cpuinfo)
+    assert dist.native_bf16(torch.device("cpu"), tmp_path / "absent")  # nothing claimed
+
+
+def test_schedule_and_early_stopping(tmp_path):
+    """The logged rate follows the cosine schedule; a learning rate too small to move any weight
+    never improves on epoch 1, so patience 1 stops the run after epoch 2 of 5."""
+    overrides = ["train.epochs=5", "train.lr=1e-12", "train.lr_schedule=cosine",
+                 "train.patience=1", "model.mae_attention=dot",
                  "model.hid_context_norm=layernorm", "train.mode_smoothing=3",
                  "train.mode_segments=[0.5]"]
     config = load_config(CONFIGS / "smoke.toml", overrides)
     train(config, tmp_path, show_progress=False)
     records = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     assert [r["epoch"] for r in records] == [1, 2] and [r["best"] for r in records] == [True, False]
-    assert all(math.isfinite(r["train_loss"]) for r in records)
     # the last step of epoch 2 lies between the schedule's values at epochs 1 and 2
     assert learning_rate(config.train, 2.0) < records[1]["lr"] < learning_rate(config.train, 1.0)
+
+
+def test_bf16_autocast_trains_to_a_finite_loss(tmp_path):
+    # One short epoch: a CPU without native bf16 emulates it, many times slower than fp32.
+    config = load_config(CONFIGS / "smoke.toml", ["train.precision=bf16", "data.duration_s=30",
+                                                  "model.mae_attention=dot"])
+    train(config, tmp_path, show_progress=False)
+    (record,) = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert math.isfinite(record["train_loss"]) and math.isfinite(record["val_minFDE"])
 
 
 def test_init_carries_weights_and_modes_but_not_the_optimizer(smoke_run, tmp_path):

@@ -24,13 +24,6 @@ double status_mb(const std::string& field) {
     throw Error("no " + field + " in /proc/self/status");
 }
 
-Arena parse_arena(const std::string& name) {
-    if (name == "on") return Arena::on;
-    if (name == "off") return Arena::off;
-    if (name == "shrink") return Arena::shrink;
-    throw Error("--arena must be one of on, off, shrink, got '" + name + "'");
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {

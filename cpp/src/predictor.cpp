@@ -150,6 +150,13 @@ void Predictor::Impl::run_chunk(const Scene* all_scenes, std::size_t first, std:
     timings.finish_s += seconds_since(start);
 }
 
+Arena parse_arena(const std::string& name) {
+    if (name == "on") return Arena::on;
+    if (name == "off") return Arena::off;
+    if (name == "shrink") return Arena::shrink;
+    throw Error("arena must be one of on, off, shrink, got '" + name + "'");
+}
+
 Predictor::Predictor(const std::string& model_path, Options options) {
     try {
         impl_ = std::make_unique<Impl>(model_path, options);

@@ -3,7 +3,8 @@
 // the ONNX Runtime Run time alone as p50/p90/p99 JSON on stdout.
 //
 //   gcf_bench --model M.onnx [--csv tracks.csv] [--batch 1] [--iterations 1000] [--warmup 50]
-//             [--intra-threads 1] [--inter-threads 1] [--spin] [--agents 16] [--seed 1]
+//             [--intra-threads 1] [--inter-threads 1] [--spin] [--arena on|off|shrink]
+//             [--agents 16] [--seed 1]
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -23,7 +24,7 @@ namespace {
 using namespace gcf;
 
 struct BenchOptions {
-    std::string model, csv;
+    std::string model, csv, arena = "on";
     int batch = 1, iterations = 1000, warmup = 50, agents = 16;
     unsigned seed = 1;
     Options predictor;
@@ -63,6 +64,8 @@ BenchOptions parse(int argc, char** argv) {
             o.predictor.inter_threads = std::stoi(value());
         else if (a == "--spin")
             o.predictor.allow_spinning = true;
+        else if (a == "--arena")
+            o.predictor.arena = parse_arena(o.arena = value());
         else
             throw Error("unknown option " + a + " (see the header of tools/gcf_bench.cpp)");
     }
@@ -170,11 +173,11 @@ int main(int argc, char** argv) {
             "{\n  \"model\": \"%s\",\n  \"source\": \"%s\",\n  \"batch\": %d,\n  \"iterations\": "
             "%d,\n"
             "  \"warmup\": %d,\n  \"intra_threads\": %d,\n  \"inter_threads\": %d,\n"
-            "  \"allow_spinning\": %s,\n  \"predict_ms\": %s,\n  \"run_ms\": %s,\n"
+            "  \"allow_spinning\": %s,\n  \"arena\": \"%s\",\n  \"predict_ms\": %s,\n  \"run_ms\": %s,\n"
             "  \"prepare_ms\": %s,\n  \"finish_ms\": %s,\n  \"scenes_per_s\": %.1f\n}\n",
             o.model.c_str(), o.csv.empty() ? "synthetic" : o.csv.c_str(), o.batch, o.iterations,
             o.warmup, o.predictor.intra_threads, o.predictor.inter_threads,
-            o.predictor.allow_spinning ? "true" : "false", percentiles_json(total_ms).c_str(),
+            o.predictor.allow_spinning ? "true" : "false", o.arena.c_str(), percentiles_json(total_ms).c_str(),
             percentiles_json(run_ms).c_str(), percentiles_json(prepare_ms).c_str(),
             percentiles_json(finish_ms).c_str(), 1e3 * o.batch * o.iterations / sum_ms);
         return 0;

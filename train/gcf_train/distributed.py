@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -47,6 +48,23 @@ def resolve_device(setting: str) -> torch.device:
         raise GcfError(f"LOCAL_RANK {index} has no GPU: {torch.cuda.device_count()} visible")
     torch.cuda.set_device(index)
     return torch.device("cuda", index)
+
+
+# CPU flags of native bf16 matrix arithmetic; without them oneDNN emulates bf16, and autocast makes
+# a step several times slower than fp32 (seen on an AVX2-only host).
+NATIVE_BF16_FLAGS = ("avx512_bf16", "amx_bf16")
+
+
+def native_bf16(device: torch.device, cpuinfo: Path = Path("/proc/cpuinfo")) -> bool:
+    """Whether ``device`` computes in bf16 natively (a GPU that supports it, or a CPU with
+    AVX512-BF16 or AMX); an unreadable cpuinfo counts as native, so nothing is claimed."""
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    try:
+        flags = set(cpuinfo.read_text().split())
+    except OSError:
+        return True
+    return any(flag in flags for flag in NATIVE_BF16_FLAGS)
 
 
 def init_world(backend: str = "auto", device: torch.device = torch.device("cpu")) -> World:

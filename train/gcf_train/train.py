@@ -230,6 +230,10 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
               f"{(dropped > 0).mean():.2%} of training scenes had more neighbours within "
               f"{config.scene.radius:g} m than N_max={config.scene.n_max} slots (at most "
               f"{dropped.max()} dropped)", flush=True)
+        if config.train.precision == "bf16" and not dist.native_bf16(device):
+            print("warning: train.precision=bf16 on a device without native bf16 (no "
+                  f"{' or '.join(dist.NATIVE_BF16_FLAGS)}): autocast is emulated and slower "
+                  "than fp32", flush=True)
     state = _start(config, out_dir, resume, init, train_scenes, world, device)
     model = dist.wrap(world, state.core, device)
     objective = GcfObjective(config.loss)

@@ -25,6 +25,9 @@ namespace gcf {
 // `shrink` keeps the arena but returns its unused memory after every Run.
 enum class Arena { on, off, shrink };
 
+// "on", "off" or "shrink" (as gcf_rt's `Arena` values); anything else throws gcf::Error.
+Arena parse_arena(const std::string& name);
+
 struct Options {
     int intra_threads = 1;        // threads inside one Run; 1 suits callers that parallelise
     int inter_threads = 1;        // threads across independent graph nodes
