@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from gcf_train.metrics.brier import BrierMinFDE
+from gcf_train.metrics.calibration import ClosestModeNLL, TopModeECE
 from gcf_train.metrics.cvar import CVaR
 from gcf_train.metrics.min_ade import MinADE
 from gcf_train.metrics.min_fde import MinFDE
@@ -14,6 +15,12 @@ def standard_metrics() -> dict:
     """The report set of ``gcf eval`` (section 3.1.2 plus brier-minFDE)."""
     return {"minADE": MinADE(), "minFDE": MinFDE(), "MR-2": MissRate(2.0), "MR-3": MissRate(3.0),
             "CVaR-20": CVaR(0.2), "brier-minFDE": BrierMinFDE()}
+
+
+def calibration_metrics() -> dict:
+    """How calibrated the probabilities are, as `gcf export` reports them before and after the
+    temperature: closest-mode NLL, top-mode ECE and brier-minFDE."""
+    return {"NLL": ClosestModeNLL(), "ECE": TopModeECE(), "brier-minFDE": BrierMinFDE()}
 
 
 def update_all(metrics: dict, predictions: np.ndarray, probabilities: np.ndarray,
@@ -35,5 +42,5 @@ def compute_all(metrics: dict, predictions: np.ndarray, probabilities: np.ndarra
     return results(metrics)
 
 
-__all__ = ["BrierMinFDE", "CVaR", "MinADE", "MinFDE", "MissRate", "compute_all",
-           "results", "standard_metrics", "update_all"]
+__all__ = ["BrierMinFDE", "CVaR", "ClosestModeNLL", "MinADE", "MinFDE", "MissRate", "TopModeECE",
+           "calibration_metrics", "compute_all", "results", "standard_metrics", "update_all"]
