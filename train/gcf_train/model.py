@@ -4,6 +4,8 @@ Base = standard/standard (TUTR-style), G-MAE = mae/standard, G-HID = standard/hi
 """
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -33,6 +35,9 @@ class GContextFormer(nn.Module):
         self.config, self.spec = config, spec
         d, h, f, p = config.d_model, config.heads, config.ffn_mult, config.dropout
         self.register_buffer("modes", modes.float())
+        # Softmax temperature of the inference probabilities (section 2.4.1), fitted after
+        # training by `gcf export`; not saved with the weights, so every checkpoint loads at 1.
+        self.register_buffer("temperature", torch.ones(()), persistent=False)
         self.mode_embedding = nn.Linear(2 * (spec.t_obs + spec.t_pred), d)  # eq. (5)
         if config.encoder == "mae":
             layers = [MotionAwareEncoderLayer(d, h, f, p, config.mae_attention)
@@ -96,7 +101,8 @@ class GContextFormer(nn.Module):
         """Inference: the top-k modes by score, decoded in parallel (section 2.4.1).
 
         Returns trajectories [B, k, T_pred, 2] sorted by probability, probabilities [B, k]
-        (softmax over the kept scores), mode indices [B, k], and the attention maps.
+        (softmax over the kept eq. (20) scores divided by ``temperature``), mode indices [B, k],
+        and the attention maps.
         """
         features, scores, encoder_maps = self.encode(target_obs)
         top_scores, index = torch.topk(scores, top_k, dim=-1)
@@ -105,4 +111,11 @@ class GContextFormer(nn.Module):
         maps = {attention_map_key(stack, i, name): m
                 for stack, layers in ((ENCODER, encoder_maps), (DECODER, decoder_maps))
                 for i, layer in enumerate(layers) for name, m in layer.items()}
-        return trajectories, torch.softmax(top_scores, dim=-1), index, maps
+        return trajectories, torch.softmax(top_scores / self.temperature, dim=-1), index, maps
+
+    def set_temperature(self, temperature: float) -> None:
+        """Scale the inference scores by 1 / ``temperature`` (> 0) before their softmax; the
+        ranking, and so the kept modes, do not change."""
+        if not (math.isfinite(temperature) and temperature > 0):
+            raise GcfError(f"temperature {temperature} must be a positive number")
+        self.temperature.fill_(temperature)
