@@ -1,6 +1,7 @@
 """The ``gcf export`` command, registered on the ``gcf`` app."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Optional
 
@@ -22,18 +23,25 @@ def export_command(ckpt: Path = typer.Option(..., help="Checkpoint to export (be
                    quantize: Optional[str] = typer.Option(None, help="Also write an int8 "
                                                           "twin beside the fp32 file: 'int8' "
                                                           "(dynamic) or 'int8-static' (QDQ, "
-                                                          "calibrated on validation scenes).")
+                                                          "calibrated on validation scenes)."),
+                   calibrate: bool = typer.Option(True, "--calibrate/--no-calibrate",
+                                                  help="Fit the softmax temperature on "
+                                                  "validation scenes (--no-calibrate: T = 1, "
+                                                  "the raw scores' softmax).")
                    ) -> None:
     """Trace a checkpoint to ONNX, embed its metadata and verify it against torch."""
     from gcf_export.export import export
     from gcf_train.checkpoint import load_checkpoint
 
     result = export(load_checkpoint(ckpt), out, top_k=top_k, n_max=n_max, opset=opset,
-                    with_attention=with_attention, quantize=quantize)
+                    with_attention=with_attention, quantize=quantize, calibrate=calibrate)
     typer.echo(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB, variant "
                f"{result.metadata.variant}, top-k {result.metadata.top_k}, N_max {result.metadata.n_max})")
     for line in result.report.lines():
         typer.echo(line)
+    for line in result.calibration.lines():
+        typer.echo(line)
+    typer.echo(f"wrote {result.calibration_path}")
     if result.int8_path is not None:
         acc = result.int8_accuracy
         typer.echo(f"int8: wrote {result.int8_path} ({acc['int8_bytes'] / 1e6:.2f} MB vs "
@@ -44,3 +52,35 @@ def export_command(ckpt: Path = typer.Option(..., help="Checkpoint to export (be
     if not result.report.ok:
         raise GcfError(f"verification failed: onnxruntime and torch differ by more than the "
                        f"tolerance (see above); {out} was written but must not be shipped")
+
+
+def calibration_command(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),
+                        out: Path = typer.Option(..., help="Reliability diagram to write "
+                                                 "(.png, .svg, ...)."),
+                        onnx: Optional[Path] = typer.Option(None, help="An export of CKPT: "
+                                                            "draw its temperature, top-k and "
+                                                            "N_max (default: fit T anew).")
+                        ) -> None:
+    """Draw the top mode's reliability diagram on validation scenes, at T = 1 and at the
+    export's temperature."""
+    from gcf_export.calibrate import calibrate_model, plot_reliability
+    from gcf_export.export import validation_scenes
+    from gcf_rt.plot import check_plot_path
+    from gcf_rt.session import read_metadata
+    from gcf_train.checkpoint import load_checkpoint
+
+    check_plot_path(out)
+    checkpoint = load_checkpoint(ckpt)
+    top_k, n_max, temperature = checkpoint.config.model.top_k, checkpoint.spec.n_max, None
+    if onnx is not None:
+        metadata = read_metadata(str(onnx))
+        if metadata.checkpoint_sha256 != checkpoint.sha256:
+            raise GcfError(f"{onnx} was exported from another checkpoint", path=str(ckpt))
+        top_k, n_max, temperature = metadata.top_k, metadata.n_max, metadata.temperature
+    checkpoint.model.spec = replace(checkpoint.spec, n_max=n_max)
+    report = calibrate_model(checkpoint.model.eval(), validation_scenes(checkpoint, n_max)[0],
+                             top_k, temperature)
+    plot_reliability(report, out)
+    for line in report.lines():
+        typer.echo(line)
+    typer.echo(f"wrote {out}")

@@ -8,6 +8,7 @@ import numpy as np
 import onnxruntime as ort
 
 from gcf_export import quantize as int8
+from gcf_export.calibrate import CalibrationReport, calibrate_model
 from gcf_export.fuse import fuse
 from gcf_export.graph import InferenceGraph
 from gcf_export.verify import VerifyReport, verify
@@ -32,19 +33,21 @@ class ExportResult:
     path: Path
     metadata: ModelMetadata
     report: VerifyReport
+    calibration: CalibrationReport  # the temperature in the graph, before/after metrics
+    calibration_path: Path  # where `calibration` was written as JSON
     int8_path: Path | None = None
     int8_accuracy: dict | None = None
 
 
-def metadata_for(ckpt: Checkpoint, top_k: int, n_max: int, with_attention: bool
-                 ) -> ModelMetadata:
+def metadata_for(ckpt: Checkpoint, top_k: int, n_max: int, with_attention: bool,
+                 temperature: float = 1.0) -> ModelMetadata:
     """The checkpoint's scene spec (with the export's N_max) and the model facts beyond it."""
     return ModelMetadata.for_spec(
         replace(ckpt.spec, n_max=n_max), k_modes=ckpt.config.model.k_modes, top_k=top_k,
         variant=ckpt.config.model.variant, data=ckpt.config.data.name,
         agent_type=ckpt.config.data.resolved_agent_type,
         package_version=__version__, checkpoint_sha256=ckpt.sha256,
-        with_attention=with_attention,
+        with_attention=with_attention, temperature=temperature,
         val_metrics={k: float(v) for k, v in ckpt.val_metrics.items()})
 
 
@@ -81,7 +84,9 @@ def write_exports(model: GContextFormer, metadata: ModelMetadata, out: Path, ops
 
 def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int | None = None,
            opset: int = DEFAULT_OPSET, with_attention: bool = False,
-           quantize: str | None = None) -> ExportResult:
+           quantize: str | None = None, calibrate: bool = True) -> ExportResult:
+    """Export ``ckpt`` to ``out`` (and its int8 twin), its probabilities tempered by a
+    temperature fitted on validation scenes unless ``calibrate`` is False (T = 1, raw scores)."""
     k_modes = ckpt.config.model.k_modes
     top_k = top_k or ckpt.config.model.top_k
     check_top_k(top_k, k_modes, "--top-k {top_k} must be between 1 and the model's K={limit}")
@@ -93,11 +98,13 @@ def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int 
     check_writable(out)
     model = ckpt.model.eval()
     model.spec = replace(ckpt.spec, n_max=n_max)  # the padded width the graph is traced with
-    metadata = metadata_for(ckpt, top_k, n_max, with_attention)
-    val, calibration = validation_scenes(ckpt, n_max)
-    twin = write_exports(model, metadata, out, opset, quantize, calibration)
+    val, int8_scenes = validation_scenes(ckpt, n_max)
+    calibration = calibrate_model(model, val, top_k, None if calibrate else 1.0)
+    metadata = metadata_for(ckpt, top_k, n_max, with_attention, calibration.temperature)
+    twin = write_exports(model, metadata, out, opset, quantize, int8_scenes)
     session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
-    result = ExportResult(out, metadata, verify(model, session, val, n_max, top_k))
+    result = ExportResult(out, metadata, verify(model, session, val, n_max, top_k), calibration,
+                          calibration.write(out))
     if twin is not None:
         result.int8_path, result.int8_accuracy = twin, int8.compare(out, twin, val)
     return result

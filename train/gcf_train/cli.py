@@ -87,7 +87,10 @@ def evaluate(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),
                                                 "path; default: the checkpoint's own data."),
              split: str = typer.Option("test", help="train | val | test."),
              top_k: Optional[int] = typer.Option(None, help="Modes to score (default: model)."),
-             json_out: Optional[Path] = typer.Option(None, "--json", help="Write metrics here.")
+             json_out: Optional[Path] = typer.Option(None, "--json", help="Write metrics here."),
+             temperature: float = typer.Option(1.0, help="Softmax temperature of the "
+                                               "probabilities; an export's is in its "
+                                               "metadata (gcf.temperature).")
              ) -> None:
     """World-frame minADE/minFDE@k, MR-2/3, CVaR-20 % and brier-minFDE, beside constant velocity."""
     from gcf_train.checkpoint import load_checkpoint
@@ -95,7 +98,9 @@ def evaluate(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),
 
     if split not in ("train", "val", "test"):
         raise GcfError(f"--split {split!r} is not train, val or test")
-    result = run_eval(load_checkpoint(ckpt), data, split, top_k)
+    checkpoint = load_checkpoint(ckpt)
+    checkpoint.model.set_temperature(temperature)
+    result = run_eval(checkpoint, data, split, top_k)
     names = [k for k, v in result.items() if isinstance(v, dict)]
     metrics = list(result[names[0]])
     typer.echo(f"{result['data']} {result['split']}: {result['samples']} samples, "
@@ -124,9 +129,10 @@ def synth(scenario: str = typer.Option("mixed", help="diverge | merge | mixed.")
 
 
 def _register_export() -> None:
-    from gcf_export.cli import export_command
+    from gcf_export.cli import calibration_command, export_command
 
     app.command("export")(clean_errors(export_command))
+    app.command("calibration")(clean_errors(calibration_command))
 
 
 _register_export()
