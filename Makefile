@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test test-python test-cpp bench accuracy model
+.PHONY: install demo test test-python test-cpp bench accuracy model model-pedestrian
 
 $(STAMP): pyproject.toml runtime/pyproject.toml
 	python3 -m venv $(VENV)
@@ -26,9 +26,12 @@ test-python: install
 test-cpp: install
 	PYTHON="$(CURDIR)/$(PY)" bash cpp/build_and_test.sh
 
-# Re-make the shipped model from the synth preset (what models/ holds).
+# Re-make the shipped models from their presets (what models/ and the runtime package hold).
 model: install
-	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" bash scripts/ship_model.sh
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" bash scripts/ship_model.sh highway
+
+model-pedestrian: install
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" bash scripts/ship_model.sh pedestrian
 
 bench: install
 	$(PY) bench/latency.py

@@ -1,17 +1,27 @@
 #!/usr/bin/env bash
-# Re-make the shipped synthetic-ramp GCF model: train the synth preset, keep its checkpoint in
-# models/, export it (verified, with the int8 twin) into the runtime package, which ships it.
+# Re-make a shipped model (`gcf-rt models` lists them) from its preset: train, keep the checkpoint
+# in models/, export it (verified, temperature fitted on validation scenes, with its int8 and
+# attention twins) into the runtime package, which ships it, and score it.
+#   scripts/ship_model.sh highway      # configs/synth.toml: the synthetic ramp (make model)
+#   scripts/ship_model.sh pedestrian   # configs/pedestrian.toml: every ETH/UCY recording
 set -euo pipefail
-run=${1:-runs/ship}
+name=${1:-highway}
+case "$name" in
+    # The highway budget: 12 of the preset's epochs (cosine over them), about 40 minutes on
+    # 2 AVX2 cores; the preset's 30 (the accuracy study's) would take 2.5 times that.
+    highway) preset=synth stem=gcf_synth split=test budget=(--set train.epochs=12) ;;
+    # Every recording is trained on, so there is no test split; the leave-one-scene-out models
+    # of bench/accuracy.py give its held-out figures.
+    pedestrian) preset=pedestrian stem=gcf_pedestrian split=val budget=() ;;
+    *) echo "usage: $0 [highway|pedestrian]" >&2; exit 2 ;;
+esac
+run=${2:-runs/ship-$name}
+models=runtime/src/gcf_rt/models
 set -x
-# More windows and one more epoch than the demo preset: the shipped model can afford them.
-gcf train --config configs/synth.toml --out "$run" --resume --set data.train_stride=5 \
-    --set data.eval_stride=5 --set train.epochs=5
-cp "$run/best.pt" models/gcf_synth.pt
-# Shipped at T = 1: the fitted T (1.44) lowers the closest-mode NLL (2.579 -> 2.519) but raises
-# the top-mode ECE (0.017 -> 0.057) and brier-minFDE (1.636 -> 1.668) on 2048 validation scenes.
-gcf export --ckpt models/gcf_synth.pt --out runtime/src/gcf_rt/models/gcf_synth.onnx --quantize int8 \
-    --no-calibrate
-gcf export --ckpt models/gcf_synth.pt --out runtime/src/gcf_rt/models/gcf_synth_attn.onnx \
-    --with-attention --no-calibrate
-gcf eval --ckpt models/gcf_synth.pt --json models/gcf_synth.test.json
+gcf train --config "configs/$preset.toml" --out "$run" --resume --no-progress "${budget[@]}"
+cp "$run/best.pt" "models/$stem.pt"
+gcf export --ckpt "models/$stem.pt" --out "$models/$stem.onnx" --quantize int8
+gcf export --ckpt "models/$stem.pt" --out "$models/${stem}_attn.onnx" --with-attention
+mv "$models/$stem.calibration.json" "models/$stem.calibration.json"
+rm -f "$models/${stem}_attn.calibration.json"  # the same fit again
+gcf eval --ckpt "models/$stem.pt" --split "$split" --json "models/$stem.$split.json"
