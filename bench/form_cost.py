@@ -25,6 +25,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from latency import RESULTS, ROOT, machine_info, ort_session, pin_to_two_cores, time_calls  # noqa: E402
 
+from gcf_export.fuse import fuse  # noqa: E402
 from gcf_export.graph import InferenceGraph, example_inputs  # noqa: E402
 from gcf_export.writer import DEFAULT_OPSET, trace_to_onnx, write_model  # noqa: E402
 from gcf_rt.contract import INPUT_NAMES  # noqa: E402
@@ -61,7 +62,9 @@ def step_samples_per_s(model: GContextFormer, objective: GcfObjective, bf16: boo
 
 
 def export_latency(model: GContextFormer, top_k: int, path: Path, budget_s: float) -> dict:
-    write_model(trace_to_onnx(InferenceGraph(model.eval(), top_k, False), DEFAULT_OPSET), path)
+    # The graph as `gcf export` writes it: every Linear fused into a Gemm.
+    write_model(fuse(trace_to_onnx(InferenceGraph(model.eval(), top_k, False), DEFAULT_OPSET)),
+                path)
     session = ort_session(path, threads=1)
     out = {}
     for batch in (1, 64):
