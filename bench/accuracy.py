@@ -8,6 +8,8 @@ runs into ``bench/results/accuracy-<date>.{json,md}`` and the validation-curve p
     python bench/accuracy.py                # run what is missing, in priority order
     python bench/accuracy.py --workers 2    # two runs at a time, 1 thread each
     python bench/accuracy.py --summary      # only merge finished runs
+    python bench/accuracy.py --zoo          # the five leave-one-scene-out GCF models (seed 0),
+                                            # trained if missing, published to models/zoo/
 
 Small models train faster as parallel single-threaded runs than as one multi-threaded run: on 2
 cores two 1-thread runs gave 1.5x the samples/s of one 2-thread run (981 against 649).
@@ -62,6 +64,8 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", help="data names to run (default: all)")
     parser.add_argument("--runs", nargs="*", help="run names to run, e.g. synth-gcf-s2 "
                         "(default: all)")
+    parser.add_argument("--zoo", action="store_true", help="only the leave-one-scene-out GCF "
+                        "models of seed 0, then publish their checkpoints to models/zoo/")
     parser.add_argument("--workers", type=int, default=1, help="runs trained at the same time")
     parser.add_argument("--threads", type=int, help="torch threads per run (default: the "
                         "cores divided among the workers)")
@@ -71,12 +75,20 @@ def main() -> None:
         jobs = [job for job in accuracy_plan.plan()
                 if not accuracy_results.is_finished(job.name)
                 and (not args.only or job.data in args.only)
-                and (not args.runs or job.name in args.runs)]
+                and (not args.runs or job.name in args.runs)
+                and (not args.zoo or job in accuracy_plan.zoo())]
         print(f"{len(jobs)} runs to go, {args.workers} at a time, {threads} thread(s) each",
               flush=True)
         runner.run_all(jobs, lambda job: run_and_record(job, threads), args.workers,
                        after_each=summarize)
     summarize()
+    if args.zoo:
+        names = [job.name for job in accuracy_plan.zoo()]
+        missing = [name for name in names if not accuracy_results.is_finished(name)]
+        if missing:
+            raise SystemExit(f"zoo not published: {missing} did not finish")
+        print(accuracy_results.publish_zoo(lambda name: accuracy_plan.ROOT / accuracy_plan.RUNS
+                                           / name, names))
 
 
 if __name__ == "__main__":

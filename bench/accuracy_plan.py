@@ -56,6 +56,11 @@ def plan() -> list[Job]:
     return main + ablation + seeds + rest
 
 
+def zoo() -> list[Job]:
+    """The leave-one-scene-out GCF models that models/zoo/ publishes: seed 0 of each scene."""
+    return [job(scene, "gcf", 0) for scene in SCENES]
+
+
 def commands(job: Job, threads: int) -> tuple[list[str], list[str]]:
     """The train and eval command lines, relative to the repository root."""
     run_dir = RUNS / job.name

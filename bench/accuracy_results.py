@@ -41,3 +41,28 @@ def write_summary(runs: list[dict], stem: Path) -> Path:
     out = stem.with_suffix(".json")
     out.write_text(json.dumps({"runs": runs}, indent=1) + "\n")
     return out
+
+
+ZOO = RESULTS.parents[1] / "models" / "zoo"
+
+
+def publish_zoo(run_dir_of, names: list[str]) -> Path:
+    """Copy each finished run's selected checkpoint into ``models/zoo/<name>.pt`` and write
+    ``models/zoo/zoo.json``: per checkpoint its SHA-256, size, test metrics and command."""
+    import hashlib
+    import shutil
+
+    ZOO.mkdir(parents=True, exist_ok=True)
+    entries = {}
+    for name in names:
+        record = json.loads(record_path(name).read_text())
+        target = ZOO / f"{name}.pt"
+        shutil.copyfile(run_dir_of(name) / "best.pt", target)
+        data = target.read_bytes()
+        entries[name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data),
+                         "best_epoch": record["best_epoch"],
+                         "test": record["test"][record["variant"]], "cv": record["test"]["cv"],
+                         "command": record["command"]}
+    out = ZOO / "zoo.json"
+    out.write_text(json.dumps(entries, indent=1) + "\n")
+    return out

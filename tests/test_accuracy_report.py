@@ -82,3 +82,25 @@ def test_plan_covers_every_variant_and_scene_with_repo_relative_commands(monkeyp
         assert train[0] == evaluate[0] == "python"
         assert not any(arg.startswith("/") for arg in train + evaluate)
         assert (root / train[train.index("--config") + 1]).is_file()
+
+
+def test_zoo_publishes_checkpoints_with_their_sha256_and_test_metrics(tmp_path, monkeypatch):
+    import hashlib
+    import json
+
+    monkeypatch.syspath_prepend(str(SCRIPT.parent))
+    import accuracy_results as results
+
+    monkeypatch.setattr(results, "PER_RUN", tmp_path / "records")
+    monkeypatch.setattr(results, "ZOO", tmp_path / "zoo")
+    run = tmp_path / "runs" / "zara1-gcf-s0"
+    run.mkdir(parents=True)
+    (run / "best.pt").write_bytes(b"weights")
+    results.write_run("zara1-gcf-s0", {**fake_run("zara1", "gcf", 0, 0.2, 0.4),
+                                       "command": "python -m gcf_train train ..."})
+    zoo = json.loads(results.publish_zoo(lambda name: tmp_path / "runs" / name,
+                                         ["zara1-gcf-s0"]).read_text())
+    entry = zoo["zara1-gcf-s0"]
+    assert entry["sha256"] == hashlib.sha256(b"weights").hexdigest() and entry["bytes"] == 7
+    assert entry["test"]["minFDE"] == 0.4 and entry["cv"]["minFDE"] == 2.0
+    assert (tmp_path / "zoo" / "zara1-gcf-s0.pt").read_bytes() == b"weights"
