@@ -76,7 +76,8 @@ def _compare(case, work: Path, model: Path, runner: CliRunner) -> list[str]:
 @pytest.mark.skipif(not GCF_PREDICT.is_file(), reason=f"no C++ CLI at {GCF_PREDICT}")
 def test_both_clis_agree_on_hostile_tables(model_path, tmp_path, monkeypatch):
     load = lru_cache(maxsize=None)(Predictor)  # the CLI logic under test, not the model load
-    monkeypatch.setattr(gcf_rt.cli, "Predictor", lambda model=None: load(str(model)))
+    monkeypatch.setattr(gcf_rt.cli, "Predictor",
+                        lambda model=None, threads=None: load(str(model), threads))
     runner = CliRunner()
     failures = {}
     for done, seed in enumerate(range(FIRST_SEED, FIRST_SEED + COUNT), start=1):

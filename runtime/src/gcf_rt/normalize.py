@@ -46,14 +46,20 @@ class TargetFrame:
         """World ``[B, ..., 2]`` to target frame (float64)."""
         origin, c, s = self._broadcast(points)
         d = np.asarray(points, dtype=np.float64) - origin
-        return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+        out = np.empty_like(d)  # filled in place: no stack of temporaries on the batch-1 path
+        out[..., 0] = c * d[..., 0] + s * d[..., 1]
+        out[..., 1] = -s * d[..., 0] + c * d[..., 1]
+        return out
 
     def inverse(self, points: np.ndarray) -> np.ndarray:
         """Target frame ``[B, ..., 2]`` back to world (float64)."""
         origin, c, s = self._broadcast(points)
         q = np.asarray(points, dtype=np.float64)
-        return np.stack([c * q[..., 0] - s * q[..., 1], s * q[..., 0] + c * q[..., 1]],
-                        axis=-1) + origin
+        out = np.empty(q.shape)
+        out[..., 0] = c * q[..., 0] - s * q[..., 1]
+        out[..., 1] = s * q[..., 0] + c * q[..., 1]
+        out += origin
+        return out
 
     def __getitem__(self, index) -> TargetFrame:
         return TargetFrame(self.origin[index], self.cos[index], self.sin[index])

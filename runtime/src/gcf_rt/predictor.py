@@ -145,22 +145,31 @@ class Predictor:
         """Run checked scenes in chunks of ``max_batch``; also fetch the ``extra`` outputs."""
         k = self._top_k(top_k)
         n = len(scenes)
-        trajectories = np.empty((n, k, self.metadata.t_pred, 2))
-        probabilities = np.empty((n, k))
-        modes = np.empty((n, k), dtype=np.int64)
-        chunks = []
         with quiet_overflow():
-            for lo in range(0, n, self._run_batch):
-                rows = slice(lo, lo + self._run_batch)
-                trajectories[rows], probabilities[rows], modes[rows], maps = self._run(
-                    scenes.take(rows), k, extra)
-                chunks.append(maps)
-        maps = {name: np.concatenate([chunk[i] for chunk in chunks])
-                for i, name in enumerate(extra)}
+            if n <= self._run_batch:  # one run (batch 1 among them): its arrays as they come
+                trajectories, probabilities, modes, chunk = self._run(scenes, k, extra)
+                maps = dict(zip(extra, chunk))
+            else:
+                trajectories, probabilities, modes, maps = self._run_chunks(scenes, k, extra)
         if not with_ids or (scenes.agent < 0).any():  # no agent ids to report
             return Prediction(trajectories, probabilities, modes, self.metadata.dt), maps
         return Prediction(trajectories, probabilities, modes, self.metadata.dt, scenes.agent,
                           scenes.step, scenes.agent_names), maps
+
+    def _run_chunks(self, scenes: Scenes, k: int, extra: Sequence[str]
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        n = len(scenes)
+        trajectories = np.empty((n, k, self.metadata.t_pred, 2))
+        probabilities = np.empty((n, k))
+        modes = np.empty((n, k), dtype=np.int64)
+        chunks = []
+        for lo in range(0, n, self._run_batch):
+            rows = slice(lo, lo + self._run_batch)
+            trajectories[rows], probabilities[rows], modes[rows], maps = self._run(
+                scenes.take(rows), k, extra)
+            chunks.append(maps)
+        return trajectories, probabilities, modes, {
+            name: np.concatenate([chunk[i] for chunk in chunks]) for i, name in enumerate(extra)}
 
     def _check_outputs(self, n: int, k: int, trajectories: np.ndarray, probabilities: np.ndarray,
                        modes: np.ndarray) -> None:
