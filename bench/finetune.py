@@ -42,7 +42,7 @@ class SmallSet(NamedTuple):
 
 
 SETS = {
-    "vehicles": SmallSet("vehicles", "synth", "models/highway.pt", []),
+    "vehicles": SmallSet("vehicles", "synth", "models/gcf_synth.pt", []),
     "pedestrians": SmallSet("pedestrians", "zara1", "runs/accuracy/zara1-gcf-s0/best.pt", []),
 }
 VEHICLE_SEEDS = {"train": (11, 180.0), "val": (111, 120.0), "test": (211, 600.0)}

@@ -345,7 +345,12 @@ def ratios(rows: list[dict], flops: dict[str, float], gemm: dict) -> list[dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short budgets (not for quoting)")
+    parser.add_argument("--markdown", type=Path, help="only print bench/README.md's tables from "
+                        "this result JSON")
     args = parser.parse_args()
+    if args.markdown:
+        print(markdown_tables(json.loads(args.markdown.read_text())))
+        return
     budget = 0.3 if args.quick else 1.5
     cores = pin_to_two_cores()
     result: dict = {"date": dt.datetime.now().isoformat(timespec="seconds"),
@@ -389,6 +394,56 @@ def main() -> None:
     out.write_text(json.dumps(result, indent=1) + "\n")
     print_summary(result)
     print(f"wrote {out}")
+
+
+TABLE_PATHS = ("torch eager", "ort run fp32", "gcf_rt e2e fp32", "cpp e2e fp32", "ort run int8",
+               "cpp e2e int8", "ort run int8-static", "cpp e2e int8-static")
+
+
+def markdown_tables(result: dict) -> str:
+    """bench/README.md's tables: p50 per model (ms per call, per scene in brackets), the ratios,
+    and the arena's memory, all from one result."""
+    p50 = {(r["model"], r["path"], r["threads"], r["batch"]): r["p50_ms"]
+           for r in result["measurements"]}
+    out = []
+    for model in dict.fromkeys(r["model"] for r in result["measurements"]):
+        out += [f"**{model}**: p50 ms per call (ms per scene)", "",
+                "| threads | batch | " + " | ".join(TABLE_PATHS) + " |",
+                "|---|---|" + "---|" * len(TABLE_PATHS)]
+        for threads in THREADS:
+            for batch in BATCHES:
+                cells = []
+                for path in TABLE_PATHS:
+                    v = p50.get((model, path, threads, batch))
+                    cells.append("-" if v is None else f"{v:.2f}" if batch == 1
+                                 else f"{v:.2f} ({v / batch:.3f})")
+                out.append(f"| {threads} | {batch} | " + " | ".join(cells) + " |")
+        out.append("")
+    out += ["**Ratios** (same run)", "",
+            "| model | threads | batch | Python overhead | C++ overhead (vs its Run) | int8 "
+            "speed-up (dynamic / static) | FLOP bound ms | ORT / bound | C++ / bound |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for r in result["ratios"]:
+        cpp_overhead = r.get("cpp_overhead_vs_cpp_run", float("nan"))
+        out.append(f"| {r['model']} | {r['threads']} | {r['batch']} | "
+                   f"{r['python_overhead']:+.1%} | {cpp_overhead:+.1%} | "
+                   f"{r['int8_speedup']:.2f}x / {r['int8_static_speedup']:.2f}x | "
+                   f"{r['flop_bound_ms']:.3f} | {r['ort_over_bound']:.2f}x | "
+                   f"{r.get('cpp_over_bound', float('nan')):.2f}x |")
+    out += ["", "**Arena** (GCF fp32, MB of RSS: peak / held between calls)", "",
+            "| runtime | arena | " + " | ".join(f"batch {b}" for b in RSS_BATCHES) + " |",
+            "|---|---|" + "---|" * len(RSS_BATCHES)]
+    rss = {(r["runtime"], r["arena"], r["batch"]): r for r in result["arena_rss_mib"]}
+    for runtime in dict.fromkeys(r["runtime"] for r in result["arena_rss_mib"]):
+        for arena in Arena:
+            cells = [f"{rss[runtime, arena.value, b]['peak_rss_mb']:.0f} / "
+                     f"{rss[runtime, arena.value, b]['rss_after_mb']:.0f}"
+                     if (runtime, arena.value, b) in rss else "-" for b in RSS_BATCHES]
+            out.append(f"| {runtime} | {arena.value} | " + " | ".join(cells) + " |")
+    tails = [r["p99_over_p50"] for r in result["measurements"]]
+    out += ["", f"p99/p50 at most 1.5 for {np.mean(np.array(tails) <= 1.5):.0%} of the "
+            f"{len(tails)} figures (median {np.median(tails):.2f}, worst {max(tails):.2f})."]
+    return "\n".join(out)
 
 
 def print_summary(result: dict) -> None:
