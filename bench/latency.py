@@ -241,8 +241,8 @@ def arena_rss(path: Path) -> list[dict]:
 
 
 def build_models(tmp: Path) -> dict[str, dict]:
-    """The shipped GCF export and a same-size Base export, each with its dynamic int8 twin and
-    a static int8 twin calibrated on the shipped checkpoint's validation scenes."""
+    """The shipped GCF export and a same-size Base export, each with a dynamic int8 twin and a
+    static int8 twin calibrated on the shipped checkpoint's validation scenes."""
     from gcf_export.export import validation_scenes, write_exports
     from gcf_export.quantize import quantize_static_twin
     from gcf_export.writer import DEFAULT_OPSET
@@ -254,21 +254,27 @@ def build_models(tmp: Path) -> dict[str, dict]:
     shipped = ROOT / "runtime" / "src" / "gcf_rt" / "models" / "gcf_synth.onnx"
     meta = read_metadata(str(shipped))
     _, calibration = validation_scenes(ckpt, meta.n_max)
-    gcf_copy = tmp / "gcf.onnx"  # the static twin is written beside its fp32 file
-    shutil.copyfile(shipped, gcf_copy)
+    gcf = ckpt.model.eval()
+    gcf.set_temperature(meta.temperature)  # as shipped
     torch.manual_seed(0)
     base_cfg = replace(ckpt.config.model, encoder="standard", decoder="standard")
     base = GContextFormer(base_cfg, ckpt.spec, ckpt.model.modes.clone()).eval()
-    base_path = tmp / "base.onnx"
     base_meta = replace(meta, variant="base", checkpoint_sha256="untrained-latency-twin")
-    base_int8 = write_exports(base, base_meta, base_path, DEFAULT_OPSET, "int8")
-    return {"gcf": {"torch": ckpt.model.eval(), "fp32": shipped,
-                    "int8": shipped.with_name("gcf_synth.int8.onnx"),
-                    "int8-static": quantize_static_twin(gcf_copy, meta, calibration),
-                    "meta": meta},
-            "base": {"torch": base, "fp32": base_path, "int8": base_int8,
-                     "int8-static": quantize_static_twin(base_path, base_meta, calibration),
-                     "meta": base_meta}}
+    models = {}
+    for name, model, model_meta in (("gcf", gcf, meta), ("base", base, base_meta)):
+        # Both twins of each model, whichever one ships; each is written beside its own copy
+        # of the fp32 file (a twin takes the name <stem>.int8.onnx).
+        fp32 = tmp / "dynamic" / f"{name}.onnx"
+        fp32.parent.mkdir(exist_ok=True)
+        dynamic = write_exports(model, model_meta, fp32, DEFAULT_OPSET, "int8")
+        static_fp32 = tmp / "static" / f"{name}.onnx"
+        static_fp32.parent.mkdir(exist_ok=True)
+        shutil.copyfile(fp32, static_fp32)
+        models[name] = {"torch": model, "fp32": shipped if name == "gcf" else fp32,
+                        "int8": dynamic,
+                        "int8-static": quantize_static_twin(static_fp32, model_meta, calibration),
+                        "meta": model_meta}
+    return models
 
 
 def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None:

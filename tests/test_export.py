@@ -196,7 +196,7 @@ def test_dynamic_int8_twin_still_quantizes_the_linears(exported):
 def test_static_int8_is_independent_of_batch_mates(smoke_run, tmp_path):
     ckpt = load_checkpoint(smoke_run / "best.pt")
     result = export(ckpt, tmp_path / "model.onnx", top_k=5, quantize="int8-static")
-    assert result.int8_path.name == "model.int8-static.onnx"
+    assert result.int8_path.name == "model.int8.onnx"  # one twin name; the metadata says which
     assert read_metadata(str(result.int8_path)).precision == "int8-static"
     assert {"QuantizeLinear", "DequantizeLinear"} <= {
         n.op_type for n in onnx.load(str(result.int8_path)).graph.node}

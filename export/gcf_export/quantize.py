@@ -30,8 +30,9 @@ METHODS = (DYNAMIC, STATIC)
 CALIBRATION_BATCH = 64
 
 
-def int8_path(fp32_path: Path, method: str = DYNAMIC) -> Path:
-    return fp32_path.with_name(f"{fp32_path.stem}.{method}.onnx")
+def int8_path(fp32_path: Path) -> Path:
+    """The int8 twin of a model, whichever the method: the metadata's ``precision`` tells."""
+    return fp32_path.with_name(f"{fp32_path.stem}.int8.onnx")
 
 
 # Layers kept in fp32: the input embeddings and the output heads map metres and scores directly,
@@ -61,7 +62,7 @@ def quantize_dynamic_twin(unfused: onnx.ModelProto, fp32_path: Path,
         quantize_dynamic(str(source), str(raw), weight_type=QuantType.QInt8,
                          op_types_to_quantize=["MatMul"], per_channel=True,
                          nodes_to_exclude=fp32_nodes(unfused))
-        return _write_twin(raw, metadata, DYNAMIC, int8_path(fp32_path, DYNAMIC))
+        return _write_twin(raw, metadata, DYNAMIC, int8_path(fp32_path))
 
 
 class _Scenes(CalibrationDataReader):
@@ -93,7 +94,7 @@ def quantize_static_twin(fp32_path: Path, metadata: ModelMetadata,
                         per_channel=True, activation_type=QuantType.QUInt8,
                         weight_type=QuantType.QInt8, calibrate_method=CalibrationMethod.Percentile,
                         nodes_to_exclude=fp32_nodes(onnx.load(str(fp32_path))))
-        return _write_twin(raw, metadata, STATIC, int8_path(fp32_path, STATIC))
+        return _write_twin(raw, metadata, STATIC, int8_path(fp32_path))
 
 
 def _write_twin(raw: Path, metadata: ModelMetadata, method: str, out: Path) -> Path:
