@@ -96,7 +96,8 @@ def commands(small: SmallSet, arm: str) -> list[list[str]]:
         return [evaluate]
     sets = ["data.source=csv", f"data.name={small.name}",
             f"data.train_files=[\"{files['train']}\"]", f"data.val_files=[\"{files['val']}\"]",
-            f"data.test_files=[\"{files['test']}\"]", *small.overrides]
+            f"data.test_files=[\"{files['test']}\"]", *small.overrides,
+            "train.threads=1"]  # two arms train side by side on 2 cores
     train = ["python", "-m", "gcf_train", "train", "--config", f"configs/{small.preset}.toml",
              "--out", str(run_dir), "--resume", "--no-progress",
              *[a for o in sets for a in ("--set", o)]]
