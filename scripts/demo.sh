@@ -6,8 +6,9 @@ set -euo pipefail
 out=${1:-runs/demo}
 mkdir -p "$out"
 set -x
-# The demo's budget: 4 of the preset's epochs (its cosine decay spans them), minutes on 2 cores.
-gcf train --config configs/synth.toml --out "$out" --set train.epochs=4
+# The demo's budget: 3 of the preset's epochs (its cosine decay spans them), so that the whole
+# demo stays under 10 minutes on 2 cores with the dot MAE.
+gcf train --config configs/synth.toml --out "$out" --set train.epochs=3
 gcf eval --ckpt "$out/best.pt" --json "$out/test_metrics.json"
 gcf export --ckpt "$out/best.pt" --out "$out/model.onnx" --quantize int8
 gcf data synth --scenario mixed --seed 999 --duration 60 --out "$out/tracks.csv"

@@ -11,8 +11,9 @@ case "$name" in
     # on 2 AVX2 cores; the preset's 30 (the accuracy study's) would take 2.5 times that.
     highway) preset=synth stem=gcf_synth split=test budget=(--set train.epochs=12) ;;
     # Every recording is trained on, so there is no test split; the leave-one-scene-out models
-    # of bench/accuracy.py give its held-out figures.
-    pedestrian) preset=pedestrian stem=gcf_pedestrian split=val budget=() ;;
+    # of bench/accuracy.py give its held-out figures. 12 of the preset's 40 epochs, as for
+    # highway: about 15 minutes on 2 cores.
+    pedestrian) preset=pedestrian stem=gcf_pedestrian split=val budget=(--set train.epochs=12) ;;
     *) echo "usage: $0 [highway|pedestrian]" >&2; exit 2 ;;
 esac
 run=${2:-runs/ship-$name}
