@@ -56,6 +56,17 @@ def test_graph_contract_names_dtypes_and_dynamic_batch(exported):
         assert np.all(np.diff(prob, axis=1) <= 1e-7)
 
 
+def test_exports_are_readable_by_others_as_the_umask_allows(exported):
+    import os
+    import stat
+
+    path, result = exported
+    mask = os.umask(0)
+    os.umask(mask)
+    for written in (path, result.int8_path):  # not the 0600 of the temporary file
+        assert stat.S_IMODE(written.stat().st_mode) == 0o666 & ~mask
+
+
 def test_metadata_is_complete_and_json(exported, smoke_run):
     path, result = exported
     props = {p.key: p.value for p in onnx.load(str(path)).metadata_props}

@@ -48,6 +48,12 @@ def check_writable(out: Path) -> None:
         raise GcfError("output is not writable", path=str(out))
 
 
+def _umask() -> int:
+    mask = os.umask(0)  # reading the umask means setting it; put it straight back
+    os.umask(mask)
+    return mask
+
+
 def write_model(proto: onnx.ModelProto, out: Path) -> None:
     """Check the graph fully, then write a single self-contained file via a temporary rename."""
     onnx.checker.check_model(proto, full_check=True)
@@ -60,6 +66,7 @@ def write_model(proto: onnx.ModelProto, out: Path) -> None:
     os.close(fd)
     try:
         onnx.save_model(proto, tmp, save_as_external_data=False)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; a model is for others to read
         os.replace(tmp, out)
     finally:
         if os.path.exists(tmp):
