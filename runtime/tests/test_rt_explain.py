@@ -76,8 +76,13 @@ def test_maps_have_the_documented_shapes(explainer, window_scenes, explained):
     b, k = len(window_scenes), meta.top_k
     assert explained.encoder and explained.decoder, "the gcf variant has MAE and HID layers"
     heads = explained.encoder[0].alpha.shape[1]
-    for layer in explained.encoder:
-        assert layer.alpha.shape == layer.context_weight.shape == (b, heads, meta.k_modes)
+    for layer in explained.encoder:  # one weight per mode (literal MAE) or a K x K map
+        assert layer.alpha.shape == (b, heads, meta.k_modes)
+        if layer.context_weight is not None:
+            assert layer.context_attention is None
+            assert layer.context_weight.shape == (b, heads, meta.k_modes)
+        else:
+            assert layer.context_attention.shape == (b, heads, meta.k_modes, meta.k_modes)
     for layer in explained.decoder:
         assert layer.beta.shape == (b, heads, meta.n_max)
         assert layer.gate.shape[:2] == (b, k)
