@@ -59,3 +59,11 @@ add_test(NAME fuzz COMMAND "${GCF_PYTHON}" -m pytest -q -p no:cacheprovider
          WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}/..")
 set_tests_properties(fuzz PROPERTIES TIMEOUT 600
                      ENVIRONMENT "GCF_PREDICT=$<TARGET_FILE:gcf_predict>;GCF_RT_TEST_MODEL=${GCF_MODEL}")
+
+# The temperature inside the graph, as the C++ CLI applies it (tests/test_calibration.py; pytest
+# skips it before gcf_predict is built, so ctest runs it against the build).
+add_test(NAME calibration COMMAND "${GCF_PYTHON}" -m pytest -q -p no:cacheprovider
+         "${PROJECT_SOURCE_DIR}/../tests/test_calibration.py" -k cpp
+         WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}/..")
+set_tests_properties(calibration PROPERTIES TIMEOUT 600
+                     ENVIRONMENT "GCF_PREDICT=$<TARGET_FILE:gcf_predict>")
