@@ -10,7 +10,7 @@ from gcf_train.model import GContextFormer
 
 # Scenes per forward pass. Float results depend slightly on the batch a scene is in, so callers
 # that split a set into chunks keep them whole multiples of this to get bitwise the same outputs.
-INFERENCE_BATCH = 512
+INFERENCE_BATCH = 128
 
 
 @torch.inference_mode()
