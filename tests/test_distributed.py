@@ -18,11 +18,12 @@ OVERRIDES = ["data.duration_s=40.0", "model.dropout=0.0", "train.batch_size=32",
              "train.threads=1"]
 
 
-def gcf_train(out: Path, epochs: int, nproc: int = 1, resume: bool = False) -> list[dict]:
+def gcf_train(out: Path, epochs: int, nproc: int = 1, resume: bool = False,
+              extra: tuple[str, ...] = ()) -> list[dict]:
     args = [sys.executable, "-m", "gcf_train", "train", "--config",
             str(ROOT / "configs" / "smoke.toml"), "--out", str(out), "--no-progress",
             "--nproc", str(nproc), "--dist-backend", "gloo"]
-    for o in OVERRIDES + [f"train.epochs={epochs}"]:
+    for o in OVERRIDES + [f"train.epochs={epochs}", *extra]:
         args += ["--set", o]
     if resume:
         args.append("--resume")
@@ -44,6 +45,12 @@ def test_two_gloo_ranks_match_one_process_and_resume_across_world_sizes(tmp_path
     # entries (a scalar like lambda_raw) by ~1e-3; the whole parameter vector must agree.
     flat = lambda sd: torch.cat([t.reshape(-1).double() for t in sd.values()])  # noqa: E731
     assert float((flat(two) - flat(one)).norm() / flat(one).norm()) < 1e-4
+    # Passes of 5 scenes per rank: gradients all-reduced once per step, on the last pass.
+    micro = gcf_train(tmp_path / "micro", epochs=1, nproc=2, extra=("train.micro_batch=5",))
+    assert micro[0]["replica_max_abs_diff"] == 0.0
+    assert micro[0]["train_loss"] == pytest.approx(single[0]["train_loss"], rel=1e-4)
+    three = load_checkpoint(tmp_path / "micro" / "last.pt").model.state_dict()
+    assert float((flat(three) - flat(one)).norm() / flat(one).norm()) < 1e-4
     # Continue both for a second epoch, the DDP run now in one process.
     single = gcf_train(tmp_path / "single", epochs=2, resume=True)
     resumed = gcf_train(tmp_path / "ddp", epochs=2, nproc=1, resume=True)

@@ -16,7 +16,8 @@ from gcf_train.config import TrainConfig, load_config
 from gcf_train.data.sources import load_split
 from gcf_train.modes import mode_bank_futures, smooth, stretched_prefix
 from gcf_train.schedule import learning_rate
-from gcf_train.train import RunState, augmentation_scales, train
+from gcf_train.checkpoint import load_checkpoint
+from gcf_train.train import RunState, augmentation_scales, micro_batches, train
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -91,6 +92,7 @@ def test_normal_augmentation_has_the_configured_spread():
     ("train.patience=-1", "train.patience=-1 is out of range"),
     ("train.lr_gamma=0", "train.lr_gamma=0 is out of range"),
     ("train.warmup_epochs=-1.0", "train.warmup_epochs=-1.0 is out of range"),
+    ("train.micro_batch=-8", "train.micro_batch=-8 is out of range"),
 ])
 def test_recipe_values_that_mean_nothing_are_refused(override, message):
     with pytest.raises(GcfError, match=message.replace("[", r"\[").replace("]", r"\]")):
@@ -134,6 +136,28 @@ def test_schedule_and_early_stopping(tmp_path):
     assert learning_rate(config.train, 2.0) < records[1]["lr"] < learning_rate(config.train, 1.0)
 
 
+def test_micro_batches_cover_the_batch_once():
+    assert micro_batches(10, 4) == [slice(0, 4), slice(4, 8), slice(8, 12)]
+    assert micro_batches(10, 0) == [slice(0, 10)] and micro_batches(10, 64) == [slice(0, 64)]
+    assert micro_batches(0, 4) == [slice(0, 0)]  # an empty shard still joins the step
+
+
+def test_micro_batches_give_the_whole_batch_step(tmp_path):
+    """Passes of 7 scenes (uneven: batches of 32 leave a short last pass) give the same epoch as
+    whole batches: the same loss and the same weights up to float summation order."""
+    base = ["train.epochs=1", "model.dropout=0.0", "train.batch_size=32", "data.duration_s=40.0"]
+    for name, extra in (("whole", []), ("micro", ["train.micro_batch=7"])):
+        train(load_config(CONFIGS / "smoke.toml", base + extra), tmp_path / name,
+              show_progress=False)
+    whole, micro = ([json.loads(line) for line in (tmp_path / name / "metrics.jsonl")
+                     .read_text().splitlines()][0] for name in ("whole", "micro"))
+    assert micro["train_loss"] == pytest.approx(whole["train_loss"], rel=1e-5)
+    assert micro["val_minFDE"] == pytest.approx(whole["val_minFDE"], rel=1e-4)
+    flat = [torch.cat([t.reshape(-1).double() for t in load_checkpoint(
+        tmp_path / name / "last.pt").model.state_dict().values()]) for name in ("whole", "micro")]
+    assert float((flat[1] - flat[0]).norm() / flat[0].norm()) < 1e-5
+
+
 def test_bf16_autocast_trains_to_a_finite_loss(tmp_path):
     # One short epoch: a CPU without native bf16 emulates it, many times slower than fp32.
     config = load_config(CONFIGS / "smoke.toml", ["train.precision=bf16", "data.duration_s=30",
@@ -144,8 +168,6 @@ def test_bf16_autocast_trains_to_a_finite_loss(tmp_path):
 
 
 def test_init_carries_weights_and_modes_but_not_the_optimizer(smoke_run, tmp_path):
-    from gcf_train.checkpoint import load_checkpoint
-
     source = load_checkpoint(smoke_run / "best.pt")
     config = load_config(CONFIGS / "smoke.toml", ["train.lr=1e-12", "data.train_seeds=[3]"])
     train(config, tmp_path, init=smoke_run / "best.pt", show_progress=False)

@@ -102,9 +102,9 @@ def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int 
     calibration = calibrate_model(model, val, top_k, None if calibrate else 1.0)
     metadata = metadata_for(ckpt, top_k, n_max, with_attention, calibration.temperature)
     twin = write_exports(model, metadata, out, opset, quantize, int8_scenes)
-    session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
-    result = ExportResult(out, metadata, verify(model, session, val, n_max, top_k), calibration,
-                          calibration.write(out))
+    report = verify(model, ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]),
+                    val, n_max, top_k)  # the session, and its arena, go before the int8 check
+    result = ExportResult(out, metadata, report, calibration, calibration.write(out))
     if twin is not None:
         result.int8_path, result.int8_accuracy = twin, int8.compare(out, twin, val)
     return result

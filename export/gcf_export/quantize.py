@@ -22,7 +22,8 @@ from onnxruntime.quantization import (CalibrationDataReader, CalibrationMethod, 
 from gcf_export.writer import attach_metadata, write_model
 from gcf_rt.contract import PROBABILITIES, TRAJECTORIES, ModelMetadata, model_feed
 from gcf_rt.scene import NormalizedScenes
-from gcf_train.metrics import MinADE, MinFDE, compute_all
+from gcf_train.inference import INFERENCE_BATCH
+from gcf_train.metrics import MinADE, MinFDE, results, update_all
 
 DYNAMIC, STATIC = "int8", "int8-static"
 METHODS = (DYNAMIC, STATIC)
@@ -105,10 +106,16 @@ def _write_twin(raw: Path, metadata: ModelMetadata, method: str, out: Path) -> P
 
 
 def accuracy(path: Path, val: NormalizedScenes) -> dict[str, float]:
-    """minADE/minFDE of an ONNX file on validation scenes (target frame = metres)."""
+    """minADE/minFDE of an ONNX file on validation scenes (target frame = metres), run in batches
+    of `INFERENCE_BATCH` so that the session's arena stays that batch's size."""
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    traj, prob = session.run([TRAJECTORIES, PROBABILITIES], model_feed(val))
-    return compute_all({"minADE": MinADE(), "minFDE": MinFDE()}, traj, prob, val.target_future)
+    metrics = {"minADE": MinADE(), "minFDE": MinFDE()}
+    feed = model_feed(val)
+    for lo in range(0, len(val.target_obs), INFERENCE_BATCH):
+        batch = {name: array[lo:lo + INFERENCE_BATCH] for name, array in feed.items()}
+        traj, prob = session.run([TRAJECTORIES, PROBABILITIES], batch)
+        update_all(metrics, traj, prob, val.target_future[lo:lo + INFERENCE_BATCH])
+    return results(metrics)
 
 
 def compare(fp32: Path, int8: Path, val: NormalizedScenes) -> dict[str, float]:

@@ -20,19 +20,22 @@ def predict_normalized(model: GContextFormer, scenes: NormalizedScenes, top_k: i
     was_training = model.training
     model.eval()
     device = model.modes.device
-    outs = []
-    for lo in range(0, scenes.target_obs.shape[0], batch_size):
-        hi = lo + batch_size
-        inputs = (torch.from_numpy(a[lo:hi]).to(device) for a in
+    n = scenes.target_obs.shape[0]
+    # The outputs are allocated once, before the batches: small arrays kept from every batch
+    # would pin glibc's heap between the batches' freed temporaries, and the heap would grow by
+    # about one batch of attention maps per batch (1.4 GB over 8,813 synth validation scenes).
+    trajectories = np.empty((n, top_k, model.spec.t_pred, 2), np.float32)
+    probabilities = np.empty((n, top_k), np.float32)
+    indices = np.empty((n, top_k), np.int64)
+    for lo in range(0, n, batch_size):
+        rows = slice(lo, lo + batch_size)
+        inputs = (torch.from_numpy(a[rows]).to(device) for a in
                   (scenes.target_obs, scenes.neighbor_obs, scenes.neighbor_mask))
         traj, prob, index, _ = model.predict(*inputs, top_k)
-        outs.append((traj.cpu().numpy(), prob.cpu().numpy(), index.cpu().numpy()))
+        trajectories[rows], probabilities[rows], indices[rows] = (
+            t.cpu().numpy() for t in (traj, prob, index))
     model.train(was_training)
-    if not outs:
-        t = model.spec.t_pred
-        return np.zeros((0, top_k, t, 2), np.float32), np.zeros((0, top_k), np.float32), \
-            np.zeros((0, top_k), np.int64)
-    return tuple(np.concatenate(parts) for parts in zip(*outs))
+    return trajectories, probabilities, indices
 
 
 def constant_velocity(target_obs: np.ndarray, t_pred: int) -> np.ndarray:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -85,6 +86,16 @@ def batch_tensors(scenes: Scenes, index: np.ndarray, scale: np.ndarray,
                                                      norm.target_future * s[:, None, None])]
 
 
+# The budget, and settings that change how a step is computed but not the recipe.
+RESUME_MAY_CHANGE = ("epochs", "threads", "micro_batch")
+
+
+def micro_batches(n: int, size: int) -> list[slice]:
+    """The passes of a batch of ``n`` scenes, ``size`` at a time (0: one pass)."""
+    size = size or max(n, 1)
+    return [slice(lo, lo + size) for lo in range(0, n, size)] or [slice(0, 0)]
+
+
 @dataclass
 class RunState:
     """What a run carries from epoch to epoch, and what resuming restores."""
@@ -134,10 +145,13 @@ def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
     last = out_dir / "last.pt"
     if resume and last.is_file():
         saved = load_checkpoint(last)
-        # Only the epoch budget may grow on resume; anything else would mix two experiments.
-        if with_updates(saved.config, train={"epochs": config.train.epochs}) != config:
-            raise GcfError("--resume with a different config than the run's last.pt "
-                           "(only train.epochs may change)", path=str(last))
+        # Only the epoch budget and how the steps are computed may change on resume; anything
+        # else would mix two experiments.
+        allowed = {key: getattr(config.train, key) for key in RESUME_MAY_CHANGE}
+        if with_updates(saved.config, train=allowed) != config:
+            raise GcfError("--resume with a different config than the run's last.pt (only "
+                           f"{', '.join('train.' + key for key in RESUME_MAY_CHANGE)} may "
+                           "change)", path=str(last))
         core = saved.model.to(device)
         optimizer = torch.optim.Adam(core.parameters(), lr=config.train.lr)
         optimizer.load_state_dict(saved.raw["optimizer"])
@@ -168,20 +182,28 @@ def _train_epoch(model, state: RunState, objective, data: Scenes, config: RunCon
             group["lr"] = learning_rate(config.train, epoch + step / n_batches)
         scale = augmentation_scales(config.train, sampler.rng, len(batch))
         mine = dist.shard(world, np.arange(len(batch)))
-        obs, nbr, mask, future = batch_tensors(data, batch[mine], scale[mine], device)
-        distances = mode_distances(future, core.modes)
-        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
-            trajectory, scores = model(obs, nbr, mask, distances.argmin(-1))
-        parts = objective(trajectory.float(), scores.float(), future, distances)
-        # DDP averages gradients over ranks; weighting by shard size makes that the gradient of
-        # the global batch's mean loss even when the shards differ by one scene.
-        weight = len(mine) * world.size / len(batch)
         optimizer.zero_grad(set_to_none=True)
-        (parts["loss"] * weight).backward()
+        chunks = micro_batches(len(mine), config.train.micro_batch)
+        batch_sums = np.zeros(3)
+        for i, part in enumerate(chunks):
+            rows = mine[part]
+            obs, nbr, mask, future = batch_tensors(data, batch[rows], scale[rows], device)
+            distances = mode_distances(future, core.modes)
+            # DDP all-reduces the gradients on the last pass only.
+            last = i == len(chunks) - 1
+            with model.no_sync() if world.distributed and not last else nullcontext():
+                with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+                    trajectory, scores = model(obs, nbr, mask, distances.argmin(-1))
+                parts = objective(trajectory.float(), scores.float(), future, distances)
+                # DDP averages gradients over ranks; weighting each pass by its share of the
+                # global batch makes the sum the gradient of the global batch's mean loss, even
+                # when the shards differ by one scene.
+                (parts["loss"] * (len(rows) * world.size / len(batch))).backward()
+            batch_sums += np.array([parts[k].item() for k in ("loss", "reg", "cls")]) * len(rows)
         optimizer.step()
-        sums += np.array([parts[k].item() for k in ("loss", "reg", "cls")]) * len(mine)
+        sums += batch_sums
         seen += len(mine)
-        on_batch(len(batch), parts["loss"].item())
+        on_batch(len(batch), batch_sums[0] / max(len(mine), 1))
     *totals, count = dist.all_reduce_sum(world, list(sums) + [float(seen)])
     return dict(zip(("loss", "reg", "cls"), (t / max(count, 1) for t in totals)))
 
