@@ -31,7 +31,18 @@ from runner import ROOT
 
 RESULTS = ROOT / "bench" / "results" / "finetune"
 RUNS = Path("runs") / "finetune"  # relative to ROOT; also holds the generated small sets
-ARMS = ("pretrained", "scratch", "init")
+
+
+class Arm(NamedTuple):
+    trains: bool  # False: the pretrained model scored as it is
+    warm_start: bool  # train with --init from the pretrained checkpoint
+    overrides: list[str]  # beyond the preset's recipe
+
+
+ARMS = {"pretrained": Arm(False, False, []), "scratch": Arm(True, False, []),
+        "init": Arm(True, True, []),
+        # a tenth of the preset's rate: small data moves a good start less far
+        "init-lr-1e-4": Arm(True, True, ["train.lr=1e-4"])}
 
 
 class SmallSet(NamedTuple):
@@ -89,19 +100,20 @@ def commands(small: SmallSet, arm: str) -> list[list[str]]:
     score the selected checkpoint on the set's test file."""
     files = data_files(small)
     run_dir = RUNS / f"{small.name}-{arm}"
-    ckpt = small.pretrained if arm == "pretrained" else str(run_dir / "best.pt")
+    recipe = ARMS[arm]
+    ckpt = str(run_dir / "best.pt") if recipe.trains else small.pretrained
     evaluate = ["python", "-m", "gcf_train", "eval", "--ckpt", ckpt, "--data",
                 str(files["test"]), "--json", str(run_dir / "test.json")]
-    if arm == "pretrained":
+    if not recipe.trains:
         return [evaluate]
     sets = ["data.source=csv", f"data.name={small.name}",
             f"data.train_files=[\"{files['train']}\"]", f"data.val_files=[\"{files['val']}\"]",
-            f"data.test_files=[\"{files['test']}\"]", *small.overrides,
+            f"data.test_files=[\"{files['test']}\"]", *small.overrides, *recipe.overrides,
             "train.threads=1"]  # two arms train side by side on 2 cores
     train = ["python", "-m", "gcf_train", "train", "--config", f"configs/{small.preset}.toml",
              "--out", str(run_dir), "--resume", "--no-progress",
              *[a for o in sets for a in ("--set", o)]]
-    if arm == "init":
+    if recipe.warm_start:
         train += ["--init", small.pretrained]
     return [train, evaluate]
 

@@ -33,7 +33,9 @@ def test_train_resume_and_eval_json(tmp_path, smoke_run):
     ev = runner.invoke(app, ["eval", "--ckpt", str(out / "best.pt"), "--json", str(result_path)])
     assert ev.exit_code == 0, ev.output
     result = json.loads(result_path.read_text())
-    assert set(result["gcf"]) == {"minADE", "minFDE", "MR-2", "MR-3", "CVaR-20", "brier-minFDE"}
+    standard = {"minADE", "minFDE", "MR-2", "MR-3", "CVaR-20", "brier-minFDE"}
+    assert set(result["gcf"]) == standard | {"NLL", "ECE"} and set(result["cv"]) == standard
+    assert 0.0 <= result["gcf"]["ECE"] <= 1.0 and result["gcf"]["NLL"] >= 0.0
     assert result["split"] == "test" and result["samples"] > 0 and "cv" in result
     assert "gcf" in ev.output and "cv" in ev.output
 

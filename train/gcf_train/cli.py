@@ -92,7 +92,8 @@ def evaluate(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),
                                                "probabilities; an export's is in its "
                                                "metadata (gcf.temperature).")
              ) -> None:
-    """World-frame minADE/minFDE@k, MR-2/3, CVaR-20 % and brier-minFDE, beside constant velocity."""
+    """World-frame minADE/minFDE@k, MR-2/3, CVaR-20 % and brier-minFDE, beside constant velocity,
+    and the model's closest-mode NLL and top-mode ECE."""
     from gcf_train.checkpoint import load_checkpoint
     from gcf_train.evaluate import evaluate as run_eval
 
@@ -107,7 +108,8 @@ def evaluate(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),
                f"k={result['top_k']} (metres)")
     typer.echo(f"{'':8s}" + "".join(f"{m:>14s}" for m in metrics))
     for name in names:
-        typer.echo(f"{name:8s}" + "".join(f"{result[name][m]:14.4f}" for m in metrics))
+        typer.echo(f"{name:8s}" + "".join(f"{result[name][m]:14.4f}" if m in result[name]
+                                          else f"{'-':>14s}" for m in metrics))
     if json_out is not None:
         json_out.write_text(json.dumps(result, indent=2) + "\n")
 

@@ -13,7 +13,7 @@ from gcf_train.config import DataConfig
 from gcf_train.data import eth_ucy
 from gcf_train.data.sources import load_split
 from gcf_train.inference import INFERENCE_BATCH, constant_velocity, predict_normalized
-from gcf_train.metrics import results, standard_metrics, update_all
+from gcf_train.metrics import calibration_metrics, results, standard_metrics, update_all
 
 
 def resolve_source(data: DataConfig, source: str | None) -> tuple[DataConfig, str | None]:
@@ -37,7 +37,8 @@ CHUNK = 8 * INFERENCE_BATCH
 
 def evaluate(checkpoint: Checkpoint, source: str | None = None, split: str = "test",
              top_k: int | None = None, chunk: int = CHUNK) -> dict:
-    """Metrics per predictor (``{variant: {...}, "cv": {...}}``) plus the sample count, scored
+    """Metrics per predictor (``{variant: {...}, "cv": {...}}``, the model's with closest-mode NLL
+    and top-mode ECE) plus the sample count, scored
     ``chunk`` scenes at a time (a multiple of the inference batch, so that the predictions are
     those of one pass over the whole split)."""
     if chunk % INFERENCE_BATCH:
@@ -47,7 +48,8 @@ def evaluate(checkpoint: Checkpoint, source: str | None = None, split: str = "te
     spec = checkpoint.spec
     scenes = load_split(replace(data, eval_stride=1), spec, split)
     k = top_k or checkpoint.config.model.top_k
-    model_metrics, cv_metrics = standard_metrics(), standard_metrics()
+    # Calibration only for the model: constant velocity's one mode is always the closest.
+    model_metrics, cv_metrics = {**standard_metrics(), **calibration_metrics()}, standard_metrics()
     for lo in range(0, len(scenes), chunk):
         part = scenes.take(np.arange(lo, min(lo + chunk, len(scenes))))
         norm = normalize(part)
