@@ -86,9 +86,9 @@ def _write_pedestrians(files: dict[str, Path]) -> None:
 
     (path,) = eth_ucy.split_files("zara1", "test")
     table = eth_ucy.read_recording(path)
-    span = table.time.max() - table.time.min()
+    t = table.time - table.time.min()
+    span = t.max()
     for split, (lo, hi) in PEDESTRIAN_CUTS.items():
-        t = table.time - table.time.min()
         keep = (t >= lo * span) & ((t < hi * span) if hi < 1.0 else np.ones_like(t, bool))
         part = table_from_arrays(table.time[keep], table.agent_names[table.agent[keep]],
                                  table.xy[keep], source=str(path))
