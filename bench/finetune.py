@@ -49,12 +49,15 @@ class SmallSet(NamedTuple):
     name: str
     preset: str  # the recipe both trained arms use (configs/<preset>.toml)
     pretrained: str  # checkpoint of the pretrained arm and of --init, relative to ROOT
+    finished: str  # a file that exists once that checkpoint is final, relative to ROOT
     overrides: list[str]  # beyond the data files
 
 
 SETS = {
-    "vehicles": SmallSet("vehicles", "synth", "models/gcf_synth.pt", []),
-    "pedestrians": SmallSet("pedestrians", "zara1", "runs/accuracy/zara1-gcf-s0/best.pt", []),
+    "vehicles": SmallSet("vehicles", "synth", "models/gcf_synth.pt", "models/gcf_synth.pt", []),
+    # best.pt appears with the run's first epoch; the study's record only when the run is done.
+    "pedestrians": SmallSet("pedestrians", "zara1", "runs/accuracy/zara1-gcf-s0/best.pt",
+                            "bench/results/accuracy/zara1-gcf-s0.json", []),
 }
 VEHICLE_SEEDS = {"train": (11, 180.0), "val": (111, 120.0), "test": (211, 600.0)}
 PEDESTRIAN_CUTS = {"train": (0.0, 0.10), "val": (0.10, 0.15), "test": (0.15, 1.0)}
@@ -161,13 +164,17 @@ def main() -> None:
         RESULTS.mkdir(parents=True, exist_ok=True)
         todo = [(name, arm) for name in args.sets for arm in ARMS
                 if not (RESULTS / f"{name}-{arm}.json").is_file()]
-        missing = {SETS[name].pretrained for name, _ in todo
-                   if not (ROOT / SETS[name].pretrained).is_file()}
-        if missing:
-            raise SystemExit(f"pretrained checkpoint(s) missing: {sorted(missing)} (make model; "
-                             "python bench/accuracy.py --runs zara1-gcf-s0)")
-        runner.run_all(todo, run_arm, args.workers)
+        # Training from scratch needs no pretrained model, so it runs while that one trains.
+        waiting = [(name, arm) for name, arm in todo
+                   if not (ROOT / SETS[name].finished).is_file()
+                   and (ARMS[arm].warm_start or not ARMS[arm].trains)]
+        runner.run_all([job for job in todo if job not in waiting], run_arm, args.workers)
     print(summary())
+    if not args.summary and waiting:
+        missing = sorted({SETS[name].pretrained for name, _ in waiting})
+        raise SystemExit(f"not run: {', '.join(f'{n}-{a}' for n, a in waiting)}, for want of "
+                         f"{', '.join(missing)} (make model; python bench/accuracy.py --runs "
+                         "zara1-gcf-s0)")
 
 
 if __name__ == "__main__":
