@@ -171,10 +171,10 @@ def main() -> None:
         runner.run_all([job for job in todo if job not in waiting], run_arm, args.workers)
     print(summary())
     if not args.summary and waiting:
-        missing = sorted({SETS[name].pretrained for name, _ in waiting})
-        raise SystemExit(f"not run: {', '.join(f'{n}-{a}' for n, a in waiting)}, for want of "
-                         f"{', '.join(missing)} (make model; python bench/accuracy.py --runs "
-                         "zara1-gcf-s0)")
+        missing = sorted({SETS[name].finished for name, _ in waiting})
+        raise SystemExit(f"not run: {', '.join(f'{n}-{a}' for n, a in waiting)}: their pretrained "
+                         f"model is not final until {', '.join(missing)} exists (make model; "
+                         "python bench/accuracy.py --runs zara1-gcf-s0)")
 
 
 if __name__ == "__main__":
