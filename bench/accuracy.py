@@ -83,12 +83,12 @@ def main() -> None:
                        after_each=summarize)
     summarize()
     if args.zoo:
-        names = [job.name for job in accuracy_plan.zoo()]
-        missing = [name for name in names if not accuracy_results.is_finished(name)]
-        if missing:
-            raise SystemExit(f"zoo not published: {missing} did not finish")
-        print(accuracy_results.publish_zoo(lambda name: accuracy_plan.ROOT / accuracy_plan.RUNS
-                                           / name, names))
+        index, missing = accuracy_results.publish_zoo(
+            lambda name: accuracy_plan.ROOT / accuracy_plan.RUNS / name,
+            [job.name for job in accuracy_plan.zoo()])
+        print(index)
+        if missing:  # what finished is published; the rest is still owed
+            raise SystemExit(f"zoo incomplete: {', '.join(missing)} did not finish")
 
 
 if __name__ == "__main__":

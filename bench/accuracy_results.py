@@ -5,7 +5,9 @@ Reading never rewrites a record.
 from __future__ import annotations
 
 import datetime as dt
+import hashlib
 import json
+import shutil
 from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -46,15 +48,15 @@ def write_summary(runs: list[dict], stem: Path) -> Path:
 ZOO = RESULTS.parents[1] / "models" / "zoo"
 
 
-def publish_zoo(run_dir_of, names: list[str]) -> Path:
+def publish_zoo(run_dir_of, names: list[str]) -> tuple[Path, list[str]]:
     """Copy each finished run's selected checkpoint into ``models/zoo/<name>.pt`` and write
-    ``models/zoo/zoo.json``: per checkpoint its SHA-256, size, test metrics and command."""
-    import hashlib
-    import shutil
-
+    ``models/zoo/zoo.json``: per checkpoint its SHA-256, size, test metrics and command, and the
+    names still missing. Returns the index and the missing names (published when they finish)."""
     ZOO.mkdir(parents=True, exist_ok=True)
-    entries = {}
+    entries, missing = {}, [name for name in names if not is_finished(name)]
     for name in names:
+        if name in missing:
+            continue
         record = json.loads(record_path(name).read_text())
         target = ZOO / f"{name}.pt"
         shutil.copyfile(run_dir_of(name) / "best.pt", target)
@@ -64,5 +66,5 @@ def publish_zoo(run_dir_of, names: list[str]) -> Path:
                          "test": record["test"][record["variant"]], "cv": record["test"]["cv"],
                          "command": record["command"]}
     out = ZOO / "zoo.json"
-    out.write_text(json.dumps(entries, indent=1) + "\n")
-    return out
+    out.write_text(json.dumps({"models": entries, "missing": missing}, indent=1) + "\n")
+    return out, missing

@@ -98,9 +98,13 @@ def test_zoo_publishes_checkpoints_with_their_sha256_and_test_metrics(tmp_path, 
     (run / "best.pt").write_bytes(b"weights")
     results.write_run("zara1-gcf-s0", {**fake_run("zara1", "gcf", 0, 0.2, 0.4),
                                        "command": "python -m gcf_train train ..."})
-    zoo = json.loads(results.publish_zoo(lambda name: tmp_path / "runs" / name,
-                                         ["zara1-gcf-s0"]).read_text())
-    entry = zoo["zara1-gcf-s0"]
+    index, missing = results.publish_zoo(lambda name: tmp_path / "runs" / name,
+                                         ["zara1-gcf-s0", "hotel-gcf-s0"])
+    zoo = json.loads(index.read_text())
+    # an unfinished run is listed as owed, and its checkpoint is not copied
+    assert missing == zoo["missing"] == ["hotel-gcf-s0"] and list(zoo["models"]) == ["zara1-gcf-s0"]
+    assert not (tmp_path / "zoo" / "hotel-gcf-s0.pt").exists()
+    entry = zoo["models"]["zara1-gcf-s0"]
     assert entry["sha256"] == hashlib.sha256(b"weights").hexdigest() and entry["bytes"] == 7
     assert entry["test"]["minFDE"] == 0.4 and entry["cv"]["minFDE"] == 2.0
     assert (tmp_path / "zoo" / "zara1-gcf-s0.pt").read_bytes() == b"weights"
