@@ -108,3 +108,7 @@ def test_zoo_publishes_checkpoints_with_their_sha256_and_test_metrics(tmp_path, 
     assert entry["sha256"] == hashlib.sha256(b"weights").hexdigest() and entry["bytes"] == 7
     assert entry["test"]["minFDE"] == 0.4 and entry["cv"]["minFDE"] == 2.0
     assert (tmp_path / "zoo" / "zara1-gcf-s0.pt").read_bytes() == b"weights"
+    import accuracy_report
+
+    table = accuracy_report.zoo_table(zoo)
+    assert entry["sha256"] in table and "0.200 / 0.400" in table and "Still training: hotel" in table
