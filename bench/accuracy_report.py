@@ -48,7 +48,7 @@ def zoo_table(index: dict) -> str:
                     f"{entry['best_epoch']} | {pair(test['minADE'], test['minFDE'])} | "
                     f"{pair(cv['minADE'], cv['minFDE'])} |")
     owed = index["missing"]
-    return "\n".join(rows) + "\n" + (f"\nStill training: {', '.join(owed)}.\n" if owed else "")
+    return "\n".join(rows) + "\n" + (f"\nNot trained yet: {', '.join(owed)}.\n" if owed else "")
 
 
 NAMES = {"gcf": "GCF", "base": "Base, TUTR-style", "g-mae": "G-MAE, Base + MAE",

@@ -111,4 +111,5 @@ def test_zoo_publishes_checkpoints_with_their_sha256_and_test_metrics(tmp_path, 
     import accuracy_report
 
     table = accuracy_report.zoo_table(zoo)
-    assert entry["sha256"] in table and "0.200 / 0.400" in table and "Still training: hotel" in table
+    assert entry["sha256"] in table and "0.200 / 0.400" in table
+    assert "Not trained yet: hotel" in table
