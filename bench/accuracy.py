@@ -20,7 +20,6 @@ This file only drives: the plan and the runs are `accuracy_plan`, the records
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -84,15 +83,14 @@ def main() -> None:
                        after_each=summarize)
     summarize()
     if args.zoo:
-        index, missing = accuracy_results.publish_zoo(
+        path, index = accuracy_results.publish_zoo(
             lambda name: accuracy_plan.ROOT / accuracy_plan.RUNS / name,
             [job.name for job in accuracy_plan.zoo()])
-        print(index)
-        accuracy_report.embed_in_readme(
-            accuracy_report.zoo_table(json.loads(index.read_text())), "models/zoo/zoo.json",
-            block="zoo", command="bench/accuracy.py --zoo")
-        if missing:  # what finished is published; the rest is still owed
-            raise SystemExit(f"zoo incomplete: {', '.join(missing)} did not finish")
+        print(path)
+        accuracy_report.embed_in_readme(accuracy_report.zoo_table(index), "models/zoo/zoo.json",
+                                        block="zoo", command="bench/accuracy.py --zoo")
+        if index["missing"]:  # what finished is published; the rest is still owed
+            raise SystemExit(f"zoo incomplete: {', '.join(index['missing'])} did not finish")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,8 @@ PUBLISHED: dict[str, dict[str, list[float]]] = json.loads(
     (BENCH / "published.json").read_text())["models"]
 
 README = BENCH / "README.md"
+
+
 def markers(block: str) -> tuple[str, str]:
     """The comments around a generated block of bench/README.md."""
     return f"<!-- {block}:start -->", f"<!-- {block}:end -->"

@@ -48,10 +48,10 @@ def write_summary(runs: list[dict], stem: Path) -> Path:
 ZOO = RESULTS.parents[1] / "models" / "zoo"
 
 
-def publish_zoo(run_dir_of, names: list[str]) -> tuple[Path, list[str]]:
+def publish_zoo(run_dir_of, names: list[str]) -> tuple[Path, dict]:
     """Copy each finished run's selected checkpoint into ``models/zoo/<name>.pt`` and write
     ``models/zoo/zoo.json``: per checkpoint its SHA-256, size, test metrics and command, and the
-    names still missing. Returns the index and the missing names (published when they finish)."""
+    names still missing (published when they finish). Returns the file and its contents."""
     ZOO.mkdir(parents=True, exist_ok=True)
     entries, missing = {}, [name for name in names if not is_finished(name)]
     for name in names:
@@ -65,6 +65,7 @@ def publish_zoo(run_dir_of, names: list[str]) -> tuple[Path, list[str]]:
                          "best_epoch": record["best_epoch"],
                          "test": record["test"][record["variant"]], "cv": record["test"]["cv"],
                          "command": record["command"]}
+    index = {"models": entries, "missing": missing}
     out = ZOO / "zoo.json"
-    out.write_text(json.dumps({"models": entries, "missing": missing}, indent=1) + "\n")
-    return out, missing
+    out.write_text(json.dumps(index, indent=1) + "\n")
+    return out, index

@@ -98,11 +98,12 @@ def test_zoo_publishes_checkpoints_with_their_sha256_and_test_metrics(tmp_path, 
     (run / "best.pt").write_bytes(b"weights")
     results.write_run("zara1-gcf-s0", {**fake_run("zara1", "gcf", 0, 0.2, 0.4),
                                        "command": "python -m gcf_train train ..."})
-    index, missing = results.publish_zoo(lambda name: tmp_path / "runs" / name,
-                                         ["zara1-gcf-s0", "hotel-gcf-s0"])
-    zoo = json.loads(index.read_text())
+    path, index = results.publish_zoo(lambda name: tmp_path / "runs" / name,
+                                      ["zara1-gcf-s0", "hotel-gcf-s0"])
+    zoo = json.loads(path.read_text())
     # an unfinished run is listed as owed, and its checkpoint is not copied
-    assert missing == zoo["missing"] == ["hotel-gcf-s0"] and list(zoo["models"]) == ["zara1-gcf-s0"]
+    assert zoo == index and zoo["missing"] == ["hotel-gcf-s0"]
+    assert list(zoo["models"]) == ["zara1-gcf-s0"]
     assert not (tmp_path / "zoo" / "hotel-gcf-s0.pt").exists()
     entry = zoo["models"]["zara1-gcf-s0"]
     assert entry["sha256"] == hashlib.sha256(b"weights").hexdigest() and entry["bytes"] == 7

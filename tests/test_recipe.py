@@ -12,11 +12,11 @@ import torch
 
 from gcf_rt.errors import GcfError
 from gcf_train import distributed as dist
+from gcf_train.checkpoint import load_checkpoint
 from gcf_train.config import TrainConfig, load_config
 from gcf_train.data.sources import load_split
 from gcf_train.modes import mode_bank_futures, smooth, stretched_prefix
 from gcf_train.schedule import learning_rate
-from gcf_train.checkpoint import load_checkpoint
 from gcf_train.train import RunState, augmentation_scales, micro_batches, train
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
