@@ -11,7 +11,9 @@ Two small sets, both new to their pretrained model:
   accuracy study's ``zara1-gcf-s0``): the shipped ``pedestrian`` model has seen a part of every
   ETH/UCY recording, so no test of it on ETH/UCY would be honest.
 
-Each arm leaves ``bench/results/finetune/<set>-<arm>.json``, so the study resumes arm by arm;
+Each arm leaves ``bench/results/finetune/<set>-<arm>.json``, so the study resumes arm by arm. An
+arm that starts from the pretrained model records that checkpoint's SHA-256 and is run again,
+from an empty run folder, once the checkpoint changes (a remade ``highway``, say).
 ``--summary`` prints the README's table.
 
     python bench/finetune.py              # run what is missing
@@ -20,7 +22,9 @@ Each arm leaves ``bench/results/finetune/<set>-<arm>.json``, so the study resume
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import shutil
 from pathlib import Path
 from typing import NamedTuple
 
@@ -37,6 +41,10 @@ class Arm(NamedTuple):
     trains: bool  # False: the pretrained model scored as it is
     warm_start: bool  # train with --init from the pretrained checkpoint
     overrides: list[str]  # beyond the preset's recipe
+
+    @property
+    def uses_pretrained(self) -> bool:
+        return self.warm_start or not self.trains
 
 
 ARMS = {"pretrained": Arm(False, False, []), "scratch": Arm(True, False, []),
@@ -121,18 +129,41 @@ def commands(small: SmallSet, arm: str) -> list[list[str]]:
     return [train, evaluate]
 
 
+def record_path(name: str, arm: str) -> Path:
+    return RESULTS / f"{name}-{arm}.json"
+
+
+def pretrained_sha256(small: SmallSet) -> str:
+    return hashlib.sha256((ROOT / small.pretrained).read_bytes()).hexdigest()
+
+
+def is_current(name: str, arm: str) -> bool:
+    """The arm's record exists and, where the arm starts from the pretrained model, was made
+    from the checkpoint that is there now."""
+    path = record_path(name, arm)
+    if not path.is_file():
+        return False
+    return (not ARMS[arm].uses_pretrained
+            or json.loads(path.read_text()).get("pretrained_sha256")
+            == pretrained_sha256(SETS[name]))
+
+
 def run_arm(job: tuple[str, str]) -> str:
     name, arm = job
     small = SETS[name]
     cmds = commands(small, arm)
     run_dir = ROOT / RUNS / f"{name}-{arm}"
+    if record_path(name, arm).is_file():  # stale: --resume would continue the old start
+        shutil.rmtree(run_dir, ignore_errors=True)
     wall = runner.run_logged(cmds, run_dir / "run.log")
     test = json.loads((run_dir / "test.json").read_text())
     curve = run_dir / "metrics.jsonl"
     epochs = len(curve.read_text().splitlines()) if curve.is_file() else 0
     record = {"set": name, "arm": arm, "commands": [" ".join(c) for c in cmds],
               "epochs": epochs, "wall_s": wall, "test": test}
-    (RESULTS / f"{name}-{arm}.json").write_text(json.dumps(record, indent=1) + "\n")
+    if ARMS[arm].uses_pretrained:
+        record["pretrained_sha256"] = pretrained_sha256(small)
+    record_path(name, arm).write_text(json.dumps(record, indent=1) + "\n")
     return f"done {name}-{arm}"
 
 
@@ -141,7 +172,7 @@ def summary() -> str:
             "| test scenes |", "|---|---|---|---|---|---|---|---|"]
     for name in SETS:
         for arm in ARMS:
-            path = RESULTS / f"{name}-{arm}.json"
+            path = record_path(name, arm)
             if not path.is_file():
                 continue
             r = json.loads(path.read_text())
@@ -162,13 +193,12 @@ def main() -> None:
     args = parser.parse_args()
     if not args.summary:
         RESULTS.mkdir(parents=True, exist_ok=True)
-        todo = [(name, arm) for name in args.sets for arm in ARMS
-                if not (RESULTS / f"{name}-{arm}.json").is_file()]
         # Training from scratch needs no pretrained model, so it runs while that one trains.
-        waiting = [(name, arm) for name, arm in todo
-                   if not (ROOT / SETS[name].finished).is_file()
-                   and (ARMS[arm].warm_start or not ARMS[arm].trains)]
-        runner.run_all([job for job in todo if job not in waiting], run_arm, args.workers)
+        waiting = [(name, arm) for name in args.sets for arm in ARMS
+                   if ARMS[arm].uses_pretrained and not (ROOT / SETS[name].finished).is_file()]
+        todo = [(name, arm) for name in args.sets for arm in ARMS
+                if (name, arm) not in waiting and not is_current(name, arm)]
+        runner.run_all(todo, run_arm, args.workers)
     print(summary())
     if not args.summary and waiting:
         missing = sorted({SETS[name].finished for name, _ in waiting})

@@ -7,9 +7,9 @@
 set -euo pipefail
 name=${1:-highway}
 case "$name" in
-    # The highway budget: 12 of the preset's epochs (cosine over them), 15 minutes of training
-    # on 2 AVX2 cores; the preset's 30 (the accuracy study's) would take 2.5 times that.
-    highway) preset=synth stem=gcf_synth split=test budget=(--set train.epochs=12) ;;
+    # The preset's own budget, to convergence (30 epochs, patience 5): the accuracy study's
+    # synth-gcf-s0 run, 66 minutes on one AVX2 core beside another run.
+    highway) preset=synth stem=gcf_synth split=test budget=() ;;
     # Every recording is trained on, so there is no test split; the leave-one-scene-out models
     # of bench/accuracy.py give its held-out figures. 12 of the preset's 40 epochs, as for
     # highway: about 15 minutes on 2 cores.
