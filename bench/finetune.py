@@ -8,7 +8,7 @@ Two small sets, both new to their pretrained model:
   ``mixed`` one), validated on 2 minutes and tested on 10 minutes of other seeds;
 - ``pedestrians``: the first 10 % (in time) of crowds_zara01 trains, the next 5 % validates and
   the last 85 % tests. The pretrained model is the pedestrian recipe with zara1 held out (the
-  accuracy study's ``zara1-gcf-s0``): the shipped ``pedestrian`` model has seen a part of every
+  accuracy study's ``zara1-gcf-s0``, as ``bench/accuracy.py --zoo`` publishes it): the shipped ``pedestrian`` model has seen a part of every
   ETH/UCY recording, so no test of it on ETH/UCY would be honest.
 
 Each arm leaves ``bench/results/finetune/<set>-<arm>.json``, so the study resumes arm by arm. An
@@ -56,16 +56,15 @@ ARMS = {"pretrained": Arm(False, False, []), "scratch": Arm(True, False, []),
 class SmallSet(NamedTuple):
     name: str
     preset: str  # the recipe both trained arms use (configs/<preset>.toml)
-    pretrained: str  # checkpoint of the pretrained arm and of --init, relative to ROOT
-    finished: str  # a file that exists once that checkpoint is final, relative to ROOT
+    # checkpoint of the pretrained arm and of --init, relative to ROOT; it exists once final
+    pretrained: str
     overrides: list[str]  # beyond the data files
 
 
 SETS = {
-    "vehicles": SmallSet("vehicles", "synth", "models/gcf_synth.pt", "models/gcf_synth.pt", []),
-    # best.pt appears with the run's first epoch; the study's record only when the run is done.
-    "pedestrians": SmallSet("pedestrians", "zara1", "runs/accuracy/zara1-gcf-s0/best.pt",
-                            "bench/results/accuracy/zara1-gcf-s0.json", []),
+    "vehicles": SmallSet("vehicles", "synth", "models/gcf_synth.pt", []),
+    # Not the run's best.pt, which appears with its first epoch: the zoo publishes finished runs.
+    "pedestrians": SmallSet("pedestrians", "zara1", "models/zoo/zara1-gcf-s0.pt", []),
 }
 VEHICLE_SEEDS = {"train": (11, 180.0), "val": (111, 120.0), "test": (211, 600.0)}
 PEDESTRIAN_CUTS = {"train": (0.0, 0.10), "val": (0.10, 0.15), "test": (0.15, 1.0)}
@@ -141,10 +140,10 @@ def is_current(name: str, arm: str) -> bool:
     """The arm's record exists and, where the arm starts from the pretrained model, was made
     from the checkpoint that is there now."""
     path = record_path(name, arm)
-    if not path.is_file():
-        return False
-    return (not ARMS[arm].uses_pretrained
-            or json.loads(path.read_text()).get("pretrained_sha256")
+    if not path.is_file() or not ARMS[arm].uses_pretrained:
+        return path.is_file()
+    return ((ROOT / SETS[name].pretrained).is_file()
+            and json.loads(path.read_text()).get("pretrained_sha256")
             == pretrained_sha256(SETS[name]))
 
 
@@ -179,7 +178,8 @@ def summary() -> str:
             test = r["test"]
             (variant,) = [k for k, v in test.items() if isinstance(v, dict) and k != "cv"]
             m, cv = test[variant], test["cv"]
-            rows.append(f"| {name} | {arm} | {r['epochs'] or '-'} | {m['minADE']:.3f} | "
+            label = arm if is_current(name, arm) else f"{arm} (stale: older pretrained model)"
+            rows.append(f"| {name} | {label} | {r['epochs'] or '-'} | {m['minADE']:.3f} | "
                         f"{m['minFDE']:.3f} | {cv['minADE']:.3f} | {cv['minFDE']:.3f} | "
                         f"{test['samples']} |")
     return "\n".join(rows)
@@ -195,16 +195,16 @@ def main() -> None:
         RESULTS.mkdir(parents=True, exist_ok=True)
         # Training from scratch needs no pretrained model, so it runs while that one trains.
         waiting = [(name, arm) for name in args.sets for arm in ARMS
-                   if ARMS[arm].uses_pretrained and not (ROOT / SETS[name].finished).is_file()]
+                   if ARMS[arm].uses_pretrained and not (ROOT / SETS[name].pretrained).is_file()]
         todo = [(name, arm) for name in args.sets for arm in ARMS
                 if (name, arm) not in waiting and not is_current(name, arm)]
         runner.run_all(todo, run_arm, args.workers)
     print(summary())
     if not args.summary and waiting:
-        missing = sorted({SETS[name].finished for name, _ in waiting})
+        missing = sorted({SETS[name].pretrained for name, _ in waiting})
         raise SystemExit(f"not run: {', '.join(f'{n}-{a}' for n, a in waiting)}: their pretrained "
-                         f"model is not final until {', '.join(missing)} exists (make model; "
-                         "python bench/accuracy.py --runs zara1-gcf-s0)")
+                         f"model {', '.join(missing)} is missing (make model; "
+                         "python bench/accuracy.py --zoo)")
 
 
 if __name__ == "__main__":

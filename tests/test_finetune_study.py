@@ -17,7 +17,7 @@ def finetune(tmp_path, monkeypatch):
 
     monkeypatch.setattr(finetune, "ROOT", tmp_path)
     monkeypatch.setattr(finetune, "RESULTS", tmp_path / "results")
-    small = finetune.SmallSet("tiny", "synth", "pretrained.pt", "pretrained.pt", [])
+    small = finetune.SmallSet("tiny", "synth", "pretrained.pt", [])
     monkeypatch.setattr(finetune, "SETS", {"tiny": small})
     (tmp_path / "results").mkdir()
     (tmp_path / "pretrained.pt").write_bytes(b"v1")
