@@ -8,8 +8,9 @@ Two small sets, both new to their pretrained model:
   ``mixed`` one), validated on 2 minutes and tested on 10 minutes of other seeds;
 - ``pedestrians``: the first 10 % (in time) of crowds_zara01 trains, the next 5 % validates and
   the last 85 % tests. The pretrained model is the pedestrian recipe with zara1 held out (the
-  accuracy study's ``zara1-gcf-s0``, as ``bench/accuracy.py --zoo`` publishes it): the shipped ``pedestrian`` model has seen a part of every
-  ETH/UCY recording, so no test of it on ETH/UCY would be honest.
+  accuracy study's ``zara1-gcf-s0``, as ``bench/accuracy.py --zoo`` publishes it): the shipped
+  ``pedestrian`` model has seen a part of every ETH/UCY recording, so no test of it on ETH/UCY
+  would be honest.
 
 Each arm leaves ``bench/results/finetune/<set>-<arm>.json``, so the study resumes arm by arm. An
 arm that starts from the pretrained model records that checkpoint's SHA-256 and is run again,

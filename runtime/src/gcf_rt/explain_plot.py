@@ -93,7 +93,7 @@ def write_figures(explanation: Explanation, row: int, out_dir: Path,
         if context is not None:
             weights["context-aware transformation softmax(s) (eqs. 9-10)"] = context[:, row]
         else:  # a mode's weight is what the others give it: the K x K map's column mean
-            weights["weight each mode receives from all modes (eqs. 9-10, pairwise)"] = \
+            weights["weight each mode receives from all modes (eqs. 9-10, K x K)"] = \
                 pairs[:, row].mean(axis=-2)
             figures["fig8_mae_pairs.png"] = _mae_pairs_figure(view, pairs[:, row])
         figures["fig8_mae_modes.png"] = _mae_modes_figure(view, weights)
@@ -211,8 +211,9 @@ def _mae_modes_figure(view: SceneView, weights: dict[str, np.ndarray]) -> Figure
 
 
 def _mae_pairs_figure(view: SceneView, pairs: np.ndarray) -> Figure:
-    """Fig. 8 for a pairwise MAE: the K x K context-aware attention (row k: how mode k weighs
-    mode j), per layer and aggregated, head-averaged; the kept modes are marked on both axes."""
+    """Fig. 8 for an MAE read mode against mode (dot or pairwise): the K x K context-aware
+    attention (row k: how mode k weighs mode j), per layer and aggregated, head-averaged; the
+    kept modes are marked on both axes."""
     from matplotlib.colors import Normalize
 
     maps = list(pairs) + [pairs.mean(0)]  # [K, K] each
@@ -228,8 +229,11 @@ def _mae_pairs_figure(view: SceneView, pairs: np.ndarray) -> Figure:
         axes.set_ylabel("mode k (attending)")
         axes.set_title(f"layer {i + 1}" if i < len(pairs) else "mean of layers", fontsize=9)
         figure.colorbar(image, ax=axes, label="weight", pad=0.01, shrink=0.8)
-    figure.suptitle(f"Fig. 8, pairwise MAE: context-aware attention between the K modes, "
-                    f"{view.caption} (head-averaged; dots = the kept top-k modes)", fontsize=10)
+    # "Mode against mode" covers both K x K readings (dot, additive pairwise); the graph's
+    # metadata does not say which one it is.
+    figure.suptitle(f"Fig. 8, MAE mode against mode: context-aware attention between the K "
+                    f"modes, {view.caption} (head-averaged; dots = the kept top-k modes)",
+                    fontsize=10)
     return figure
 
 
