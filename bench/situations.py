@@ -1,0 +1,99 @@
+"""Where two checkpoints differ: validation minFDE per situation, split into terciles.
+
+The paper credits the MAE and the HID with the interactive and the multimodal cases. If they
+help, a GCF checkpoint should gain most over its Base in the terciles with close or many
+neighbours and with the most lateral motion. Each situation's terciles come from the ground
+truth and the inputs of the validation scenes, never from a model, so both checkpoints are
+scored on the same scenes (paired). Validation, because test is scored once by the study.
+
+    python bench/situations.py runs/accuracy/synth-gcf-s0/best.pt runs/accuracy/synth-base-s0/best.pt \
+        [--json bench/results/situations-synth-s0.json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from gcf_rt.scene import NormalizedScenes, normalize
+from gcf_train.checkpoint import Checkpoint, load_checkpoint
+from gcf_train.data.sources import load_split
+from gcf_train.inference import predict_normalized
+
+TERCILES = ("low", "mid", "high")
+
+
+def situations(scenes: NormalizedScenes) -> dict[str, np.ndarray]:
+    """Per scene, in the target frame (metres): what the situation terciles are made from. The
+    lateral offset is |y| at the horizon, the speed change |v(T) - v(0)| per step, the
+    nearness minus the distance at t0 (so "high" is close)."""
+    obs, future = scenes.target_obs, scenes.target_future
+    t0 = scenes.neighbor_obs[:, :, -1]  # [B, N, 2]; the target is at the origin at t0
+    distance = np.hypot(t0[..., 0], t0[..., 1])
+    # A slot can hold the target itself (target_as_neighbor): the one at distance 0.
+    others = scenes.neighbor_mask & (distance > 1e-6)
+    gap = np.where(others, distance, np.inf)
+    speed_in = np.hypot(*(obs[:, -1] - obs[:, -2]).T)
+    speed_out = np.hypot(*(future[:, -1] - future[:, -2]).T)
+    return {"lateral offset at T": np.abs(future[:, -1, 1]),
+            "speed change over T": np.abs(speed_out - speed_in),
+            "neighbours": others.sum(1).astype(float),
+            "nearness of the nearest neighbour": -gap.min(1)}
+
+
+def final_errors(ckpt: Checkpoint, scenes: NormalizedScenes) -> np.ndarray:
+    """Best-of-top-k final displacement per scene [B]."""
+    trajectories, _, _ = predict_normalized(ckpt.model, scenes, ckpt.config.model.top_k)
+    return np.linalg.norm(trajectories[:, :, -1] - scenes.target_future[:, None, -1], axis=-1
+                          ).min(1)
+
+
+def tercile_table(features: dict[str, np.ndarray], errors: dict[str, np.ndarray]) -> list[dict]:
+    rows = [{"situation": "all", "tercile": "-", "scenes": len(next(iter(errors.values()))),
+             **{model: float(e.mean()) for model, e in errors.items()}}]
+    for name, values in features.items():
+        finite = np.isfinite(values)
+        cuts = np.quantile(values[finite], [1 / 3, 2 / 3])
+        bins = np.where(finite, np.digitize(values, cuts), 0)  # no neighbour: the "far" end
+        for b, label in enumerate(TERCILES):
+            pick = bins == b
+            row = {"situation": name, "tercile": label, "scenes": int(pick.sum())}
+            row.update({model: float(e[pick].mean()) for model, e in errors.items()})
+            rows.append(row)
+    return rows
+
+
+def markdown(rows: list[dict], first: str, second: str) -> str:
+    lines = [f"| situation | tercile | scenes | {first} minFDE | {second} minFDE | change |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        change = 100 * (r[first] / r[second] - 1)
+        lines.append(f"| {r['situation']} | {r['tercile']} | {r['scenes']:,} | {r[first]:.3f} | "
+                     f"{r[second]:.3f} | {change:+.1f} % |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("first", type=Path, help="checkpoint, e.g. a GCF run's best.pt")
+    parser.add_argument("second", type=Path, help="checkpoint on the same data, e.g. its Base")
+    parser.add_argument("--json", type=Path, help="also write the table here")
+    args = parser.parse_args()
+    ckpts = {path: load_checkpoint(path) for path in (args.first, args.second)}
+    first = ckpts[args.first]
+    scenes = normalize(load_split(first.config.data, first.spec, "val"))
+    errors = {f"{c.config.model.variant} ({path.parent.name})": final_errors(c, scenes)
+              for path, c in ckpts.items()}
+    names = list(errors)
+    rows = tercile_table(situations(scenes), errors)
+    text = markdown(rows, *names)
+    print(text)
+    if args.json:
+        args.json.write_text(json.dumps({"checkpoints": [str(p) for p in ckpts], "split": "val",
+                                         "rows": rows}, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
