@@ -6,6 +6,8 @@ import math
 import torch
 from torch import nn
 
+from gcf_train.layers.dropout import Dropout
+
 # Large negative score for masked keys: -inf would give NaN rows in ONNX when all keys are masked.
 MASK_FILL = -1e9
 
@@ -44,7 +46,7 @@ class MultiHeadAttention(nn.Module):
         self.key = nn.Linear(d_model, d_model)
         self.value = nn.Linear(d_model, d_model)
         self.out = nn.Linear(d_model, d_model)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
 
     def forward(self, query: torch.Tensor, keys: torch.Tensor,
                 key_mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:

@@ -4,6 +4,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from gcf_train.layers.dropout import Dropout
+
 
 class FeedForward(nn.Module):
     """``LayerNorm(x + W2 relu(W1 x))`` with hidden width ``ffn_mult * d_model``."""
@@ -11,9 +13,9 @@ class FeedForward(nn.Module):
     def __init__(self, d_model: int, ffn_mult: int, dropout: float) -> None:
         super().__init__()
         self.net = nn.Sequential(nn.Linear(d_model, ffn_mult * d_model), nn.ReLU(),
-                                 nn.Dropout(dropout), nn.Linear(ffn_mult * d_model, d_model))
+                                 Dropout(dropout), nn.Linear(ffn_mult * d_model, d_model))
         self.norm = nn.LayerNorm(d_model)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.norm(x + self.dropout(self.net(x)))

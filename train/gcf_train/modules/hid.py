@@ -6,6 +6,7 @@ from torch import nn
 
 from gcf_rt.contract import BETA, CROSS_ENHANCED, CROSS_STANDARD, GATE
 from gcf_train.layers.additive import additive_scores
+from gcf_train.layers.dropout import Dropout
 from gcf_train.layers.attention import MultiHeadAttention, masked_softmax, merge_heads, split_heads
 from gcf_train.layers.feedforward import FeedForward
 
@@ -38,7 +39,7 @@ class HierarchicalInteractionLayer(nn.Module):
         self.lambda_min, self.lambda_max = lambda_min, lambda_max
         self.gate = nn.Linear(d_model, 1 if gate == "scalar" else d_model)
         self.norm = nn.LayerNorm(d_model)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
         self.ffn = FeedForward(d_model, ffn_mult, dropout)
 
     @property

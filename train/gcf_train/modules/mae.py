@@ -8,6 +8,7 @@ from torch import nn
 
 from gcf_rt.contract import ALPHA, CONTEXT_ATTENTION, CONTEXT_WEIGHT
 from gcf_train.layers.additive import additive_scores, pairwise_additive_scores
+from gcf_train.layers.dropout import Dropout
 from gcf_train.layers.attention import merge_heads, split_heads
 from gcf_train.layers.feedforward import FeedForward
 
@@ -42,7 +43,7 @@ class MotionAwareEncoderLayer(nn.Module):
         self.value = nn.Linear(d_model, d_model)
         self.out = nn.Linear(d_model, d_model)
         self.norm = nn.LayerNorm(d_model)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
         self.ffn = FeedForward(d_model, ffn_mult, dropout)
 
     def forward(self, tokens: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:

@@ -6,6 +6,7 @@ from torch import nn
 
 from gcf_rt.contract import CROSS_STANDARD, SELF_ATTENTION
 from gcf_train.layers.attention import MultiHeadAttention
+from gcf_train.layers.dropout import Dropout
 from gcf_train.layers.feedforward import FeedForward
 
 
@@ -16,7 +17,7 @@ class CrossAttentionDecoderLayer(nn.Module):
         super().__init__()
         self.cross = MultiHeadAttention(d_model, heads, dropout)
         self.norm = nn.LayerNorm(d_model)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
         self.ffn = FeedForward(d_model, ffn_mult, dropout)
 
     def forward(self, modes: torch.Tensor, neighbors: torch.Tensor,
