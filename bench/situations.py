@@ -21,6 +21,7 @@ from gcf_rt.scene import NormalizedScenes, normalize
 from gcf_train.checkpoint import Checkpoint, load_checkpoint
 from gcf_train.data.sources import load_split
 from gcf_train.inference import predict_normalized
+from gcf_train.metrics.min_fde import min_fde
 
 TERCILES = ("low", "mid", "high")
 
@@ -46,8 +47,7 @@ def situations(scenes: NormalizedScenes) -> dict[str, np.ndarray]:
 def final_errors(ckpt: Checkpoint, scenes: NormalizedScenes) -> np.ndarray:
     """Best-of-top-k final displacement per scene [B]."""
     trajectories, _, _ = predict_normalized(ckpt.model, scenes, ckpt.config.model.top_k)
-    return np.linalg.norm(trajectories[:, :, -1] - scenes.target_future[:, None, -1], axis=-1
-                          ).min(1)
+    return min_fde(trajectories, scenes.target_future)
 
 
 def tercile_table(features: dict[str, np.ndarray], errors: dict[str, np.ndarray]) -> list[dict]:
