@@ -19,7 +19,7 @@ RUNS = Path("runs") / "accuracy"  # relative to ROOT
 # schedule), the same for every variant of a data set. The previous study (12 epochs at a constant
 # 1e-3) is kept in bench/results/accuracy-v1/ and summarised in accuracy-2026-12-15.md.
 SEEDS = (0, 1, 2)
-# The question first (does GCF beat its Base?), then the ablations, then the seeds.
+# The question first (does GCF beat its Base?), then the ablations, then the seeds (plan()).
 MAIN_PAIR = ("gcf", "base")
 FIRST_SCENES = ("zara1", "hotel")  # also the ones with 3 seeds and the ablations
 SYNTH = "synth"
@@ -41,19 +41,22 @@ def job(data: str, variant: str, seed: int) -> Job:
 
 
 def plan() -> list[Job]:
-    """Every run of the study, most important first: GCF and Base on the synthetic ramp and all
-    five scenes, then G-MAE and G-HID on the ramp, zara1 and hotel, then seeds 1 and 2 of those
+    """Every run of the study, most important first: GCF and Base on the synthetic ramp, zara1
+    and hotel; G-MAE and G-HID on the ramp (a few hours that say which component costs there);
+    GCF and Base on the other scenes; G-MAE and G-HID on zara1 and hotel; seeds 1 and 2 of those
     three data sets (all four variants on the ramp, GCF and Base on the scenes); last, the
     ablations on the other scenes."""
     later_scenes = [s for s in SCENES if s not in FIRST_SCENES]
     ablations = [v for v in VARIANTS if v not in MAIN_PAIR]
     seeded = (SYNTH, *FIRST_SCENES)
-    main = [job(d, v, 0) for d in (SYNTH, *FIRST_SCENES, *later_scenes) for v in MAIN_PAIR]
-    ablation = [job(d, v, 0) for d in seeded for v in ablations]
+    main_first = [job(d, v, 0) for d in seeded for v in MAIN_PAIR]
+    ramp_ablation = [job(SYNTH, v, 0) for v in ablations]
+    main_later = [job(d, v, 0) for d in later_scenes for v in MAIN_PAIR]
+    scene_ablation = [job(d, v, 0) for d in FIRST_SCENES for v in ablations]
     seeds = [job(d, v, seed) for seed in SEEDS[1:] for d in seeded
              for v in (VARIANTS if d == SYNTH else MAIN_PAIR)]
     rest = [job(d, v, 0) for d in later_scenes for v in ablations]
-    return main + ablation + seeds + rest
+    return main_first + ramp_ablation + main_later + scene_ablation + seeds + rest
 
 
 def zoo() -> list[Job]:

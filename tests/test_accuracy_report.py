@@ -76,6 +76,14 @@ def test_plan_covers_every_variant_and_scene_with_repo_relative_commands(monkeyp
     assert len({job.name for job in jobs}) == len(jobs)
     assert {(job.data, job.variant) for job in jobs} == {
         (data, v) for data in (*SCENES, "synth") for v in VARIANTS}
+    order = [job.name for job in jobs]
+    # the ramp's ablations come before the other scenes, and every seed-0 GCF/Base pair before
+    # any second seed
+    assert order[:6] == [f"{data}-{v}-s0" for data in ("synth", "zara1", "hotel")
+                         for v in ("gcf", "base")]
+    assert set(order[6:8]) == {"synth-g-mae-s0", "synth-g-hid-s0"}
+    first_seed = min(i for i, job in enumerate(jobs) if job.seed > 0)
+    assert all(f"{s}-{v}-s0" in order[:first_seed] for s in SCENES for v in ("gcf", "base"))
     root = SCRIPT.parents[1]
     for job in jobs:
         train, evaluate = plan.commands(job, 1)
