@@ -1,11 +1,12 @@
 """Training step cost with torch's nn.Dropout against gcf_train's Dropout (same function).
 
 For the synthetic preset's model (dot MAE, K = 100) and zara1's (literal MAE, K = 70), at one
-thread on a pinned core, batch 256: full training steps (forward, backward, Adam) on seeded
+thread (``--threads``) on the pinned cores, batch 256: full training steps (forward, backward, Adam) on seeded
 random scenes, alternating the two dropouts round by round so that both see the same machine.
 Run it with nothing else on the cores.
 
-    python bench/dropout_cost.py   # writes bench/results/dropout-cost-<date>.json
+    python bench/dropout_cost.py               # writes bench/results/dropout-cost-<date>.json
+    python bench/dropout_cost.py --threads 2   # ... dropout-cost-<date>-t2.json
 """
 from __future__ import annotations
 
@@ -45,9 +46,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--steps", type=int, default=4, help="timed steps per round")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (at most 2)")
     args = parser.parse_args()
     cores = pin_to_two_cores()
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     rows = []
     for label, path in MODELS.items():
         ckpt = load_checkpoint(ROOT / path)
@@ -65,9 +67,11 @@ def main() -> None:
         print(f"{label:22s} nn.Dropout {row['torch_samples_per_s']:6.1f} samples/s, gcf Dropout "
               f"{row['gcf_samples_per_s']:6.1f}: {row['speedup']:.2f}x", flush=True)
     result = {"date": dt.date.today().isoformat(), "machine": machine_info(cores),
-              "command": "python bench/dropout_cost.py", "batch": 256, "threads": 1,
+              "command": " ".join(["python", "bench/dropout_cost.py", *sys.argv[1:]]),
+              "batch": 256, "threads": args.threads,
               "rounds": args.rounds, "steps": args.steps, "rows": rows}
-    out = RESULTS / f"dropout-cost-{result['date']}.json"
+    suffix = "" if args.threads == 1 else f"-t{args.threads}"
+    out = RESULTS / f"dropout-cost-{result['date']}{suffix}.json"
     out.write_text(json.dumps(result, indent=1) + "\n")
     print(f"wrote {out.relative_to(ROOT)}")
 
