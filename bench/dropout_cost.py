@@ -1,8 +1,9 @@
 """Training step cost with torch's nn.Dropout against gcf_train's Dropout (same function).
 
 For the synthetic preset's model (dot MAE, K = 100) and zara1's (literal MAE, K = 70), at one
-thread (``--threads``) on the pinned cores, batch 256: full training steps (forward, backward, Adam) on seeded
-random scenes, alternating the two dropouts round by round so that both see the same machine.
+thread (``--threads``) on the pinned cores, batch 256: full training steps (forward, backward,
+Adam) on seeded random scenes, alternating the two dropouts round by round so that both see the
+same machine.
 Run it with nothing else on the cores.
 
     python bench/dropout_cost.py               # writes bench/results/dropout-cost-<date>.json
