@@ -47,7 +47,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--steps", type=int, default=4, help="timed steps per round")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (at most 2)")
+    parser.add_argument("--threads", type=int, default=1, choices=(1, 2),
+                        help="torch threads on the two pinned cores")
     args = parser.parse_args()
     cores = pin_to_two_cores()
     torch.set_num_threads(args.threads)
