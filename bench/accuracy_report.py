@@ -159,6 +159,24 @@ def synth_table(cells: Cells) -> list[str]:
     return lines
 
 
+# The window of the convergence check: validation gained in a run's last epochs.
+LATE_EPOCHS = 5
+
+
+def convergence_table(runs: list[dict]) -> list[str]:
+    """Per run: why it stopped, its best epoch, and what validation gained in the last epochs."""
+    lines = [f"| run | stopped | best epoch | validation minFDE | gain in the last {LATE_EPOCHS} "
+             "epochs |", "|---|---|---|---|---|"]
+    for r in sorted(runs, key=lambda r: (r["data"], SHOWN.index(r["variant"]), r["seed"])):
+        budget = r["config"]["train"]["epochs"]
+        fde = [c["minFDE"] for c in r["val_curve"]]
+        best, before = min(fde), min(fde[:-LATE_EPOCHS] or fde)
+        stopped = "budget" if len(fde) >= budget else f"plateau at {len(fde)}"
+        lines.append(f"| {r['data']}-{r['variant']}-s{r['seed']} | {stopped} of {budget} | "
+                     f"{r['best_epoch']} | {best:.3f} | {(before - best) / before * 100:.2f} % |")
+    return lines
+
+
 def mean_std(values: list[float], fmt: str) -> str:
     if len(values) < 2:
         return f"{values[0]:{fmt}}" if values else ""
@@ -173,6 +191,8 @@ def report(runs: list[dict]) -> str:
     if any(data == "synth" for data, _ in cells):
         parts += ["", ("Synthetic ramp, test seed 201 (mean ± std over training seeds; the change "
                        "against Base is paired by seed):"), "", *synth_table(cells)]
+    parts += ["", ("Convergence (every run; the gain is the best validation minFDE's drop below the "
+                   f"best before the last {LATE_EPOCHS} epochs):"), "", *convergence_table(runs)]
     return "\n".join(parts) + "\n"
 
 

@@ -4,7 +4,9 @@ For each MAE layer: the median over scenes and modes of ||attention branch|| / |
 the branch is what the layer adds before its residual LayerNorm (the projected eq. 10 output).
 For each HID layer: the median of ||lambda G^neig|| / ||c_k|| (eq. 15) and the mean gate g_k
 (eq. 17; 1 = only the standard path). Measured on up to 512 validation scenes of the
-checkpoint's own data.
+checkpoint's own data. Whether lambda is still pushed: the gradient of its raw parameter over
+12 batches of 128 training scenes (dropout off), as its per-batch spread and |mean| / spread; a
+ratio well below 1 means the loss pulls it neither way.
 
     python bench/form_diagnostics.py runs/forms/*/best.pt   # prints, and writes --json if given
 """
@@ -21,14 +23,46 @@ from gcf_rt.contract import DECODER, GATE, attention_map_key
 from gcf_rt.scene import normalize
 from gcf_train.checkpoint import load_checkpoint
 from gcf_train.data.sources import load_split
+from gcf_train.losses.objective import GcfObjective
+from gcf_train.losses.soft_label import mode_distances
 from gcf_train.modules.hid import HierarchicalInteractionLayer
 from gcf_train.modules.mae import MotionAwareEncoderLayer
 
 SCENES = 512
+GRADIENT_BATCHES, GRADIENT_BATCH = 12, 128
 
 
 def ratio(numerator: torch.Tensor, denominator: torch.Tensor) -> float:
     return float(torch.median(numerator.norm(dim=-1) / denominator.norm(dim=-1)))
+
+
+def lambda_gradients(path: Path) -> dict[str, float]:
+    """Spread and |mean| / spread of each HID layer's d loss / d lambda_raw over training batches."""
+    ckpt = load_checkpoint(path)
+    model, objective = ckpt.model.eval(), GcfObjective(ckpt.config.loss)
+    layers = {i: layer for i, layer in enumerate(model.decoder)
+              if isinstance(layer, HierarchicalInteractionLayer)}
+    if not layers:
+        return {}
+    train = load_split(ckpt.config.data, ckpt.spec, "train")
+    rng, grads = np.random.default_rng(0), {i: [] for i in layers}
+    for _ in range(GRADIENT_BATCHES):
+        pick = np.sort(rng.choice(len(train), min(GRADIENT_BATCH, len(train)), replace=False))
+        scenes = normalize(train.take(pick))
+        obs, nbr, mask, future = (torch.from_numpy(a) for a in (
+            scenes.target_obs, scenes.neighbor_obs, scenes.neighbor_mask, scenes.target_future))
+        distances = mode_distances(future, model.modes)
+        trajectory, scores = model(obs, nbr, mask, distances.argmin(-1))
+        model.zero_grad(set_to_none=True)
+        objective(trajectory, scores, future, distances)["loss"].backward()
+        for i, layer in layers.items():
+            grads[i].append(float(layer.lambda_raw.grad))
+    found = {}
+    for i, g in grads.items():
+        spread = float(np.std(g))
+        found[f"decoder{i}_lambda_grad_spread"] = spread
+        found[f"decoder{i}_lambda_grad_steadiness"] = abs(float(np.mean(g))) / spread
+    return found
 
 
 @torch.inference_mode()
@@ -82,7 +116,7 @@ def main() -> None:
     parser.add_argument("checkpoints", nargs="+", type=Path)
     parser.add_argument("--json", type=Path, help="Write the rows here.")
     args = parser.parse_args()
-    rows = [diagnose(path) for path in args.checkpoints]
+    rows = [{**diagnose(path), **lambda_gradients(path)} for path in args.checkpoints]
     for row in rows:
         print(json.dumps(row))
     if args.json:

@@ -17,11 +17,14 @@ def accuracy():
     return module
 
 
-def fake_run(data: str, variant: str, seed: int, ade: float, fde: float) -> dict:
+def fake_run(data: str, variant: str, seed: int, ade: float, fde: float,
+             val_fde: tuple[float, ...] = (0.5, 0.4, 0.45), budget: int = 3) -> dict:
     metrics = {"minADE": ade, "minFDE": fde, "MR-2": 0.1, "MR-3": 0.05, "CVaR-20": 2 * fde}
     cv = {"minADE": 1.0, "minFDE": 2.0, "MR-2": 0.5, "MR-3": 0.3, "CVaR-20": 4.0}
-    return {"data": data, "variant": variant, "seed": seed, "epochs": 3, "best_epoch": 2,
-            "threads": 1, "epoch_samples_per_s": [100.0, 300.0, 200.0],
+    curve = [{"epoch": i + 1, "minADE": v / 2, "minFDE": v} for i, v in enumerate(val_fde)]
+    return {"data": data, "variant": variant, "seed": seed, "epochs": len(val_fde),
+            "best_epoch": 1 + val_fde.index(min(val_fde)), "threads": 1, "val_curve": curve,
+            "config": {"train": {"epochs": budget}}, "epoch_samples_per_s": [100.0, 300.0, 200.0],
             "test": {variant: metrics, "cv": cv}}
 
 
@@ -49,6 +52,17 @@ def test_synthetic_change_is_paired_by_seed(accuracy):
     assert any(line.startswith("| constant velocity | 1 | 1.000 | 2.000 |") for line in lines)
     assert "0.500 ± 0.000" in row and "1.217 ± 0.506" in row
     assert row.endswith("| -50.0 ± 0.0 % | -8.3 ± 2.9 % |")
+
+
+def test_convergence_says_why_each_run_stopped_and_what_its_last_epochs_gained(accuracy):
+    # 1.0 before the last five epochs, 0.9 in them: a 10 % late gain, to the end of the budget.
+    late = fake_run("zara1", "gcf", 0, 0.2, 0.4, (2.0, 1.0, 1.2, 1.1, 1.0, 0.95, 0.9), budget=7)
+    # the best (0.8) six epochs before a stop on a plateau: nothing gained late.
+    flat = fake_run("zara1", "base", 0, 0.2, 0.4, (1.0, 0.8, *[0.85] * 6), budget=40)
+    lines = accuracy.report([flat, late]).splitlines()
+    rows = lines[lines.index(next(line for line in lines if line.startswith("| run |"))) + 2:]
+    assert rows[:2] == ["| zara1-gcf-s0 | budget of 7 | 7 | 0.900 | 10.00 % |",
+                        "| zara1-base-s0 | plateau at 8 of 40 | 2 | 0.800 | 0.00 % |"]
 
 
 def test_summary_replaces_only_the_generated_block(accuracy, tmp_path, monkeypatch):
