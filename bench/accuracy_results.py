@@ -58,8 +58,11 @@ def publish_zoo(run_dir_of, names: list[str]) -> tuple[Path, dict]:
         if name in missing:
             continue
         record = json.loads(record_path(name).read_text())
-        target = ZOO / f"{name}.pt"
-        shutil.copyfile(run_dir_of(name) / "best.pt", target)
+        target, selected = ZOO / f"{name}.pt", run_dir_of(name) / "best.pt"
+        if selected.exists():
+            shutil.copyfile(selected, target)
+        elif not target.exists():  # runs/ is not committed: a fresh clone has only models/zoo/
+            raise SystemExit(f"{name}: its record is in, but neither {selected} nor {target} is")
         data = target.read_bytes()
         entries[name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data),
                          "best_epoch": record["best_epoch"],
