@@ -27,9 +27,11 @@ from gcf_train.losses.objective import GcfObjective
 from gcf_train.losses.soft_label import mode_distances
 from gcf_train.modules.hid import HierarchicalInteractionLayer
 from gcf_train.modules.mae import MotionAwareEncoderLayer
+from gcf_train.train import batch_tensors
 
 SCENES = 512
 GRADIENT_BATCHES, GRADIENT_BATCH = 12, 128
+CPU = torch.device("cpu")
 
 
 def ratio(numerator: torch.Tensor, denominator: torch.Tensor) -> float:
@@ -48,9 +50,7 @@ def lambda_gradients(path: Path) -> dict[str, float]:
     rng, grads = np.random.default_rng(0), {i: [] for i in layers}
     for _ in range(GRADIENT_BATCHES):
         pick = np.sort(rng.choice(len(train), min(GRADIENT_BATCH, len(train)), replace=False))
-        scenes = normalize(train.take(pick))
-        obs, nbr, mask, future = (torch.from_numpy(a) for a in (
-            scenes.target_obs, scenes.neighbor_obs, scenes.neighbor_mask, scenes.target_future))
+        obs, nbr, mask, future = batch_tensors(train, pick, np.ones(len(pick)), CPU)
         distances = mode_distances(future, model.modes)
         trajectory, scores = model(obs, nbr, mask, distances.argmin(-1))
         model.zero_grad(set_to_none=True)
