@@ -1,7 +1,10 @@
-"""Shared fixtures: the ETH/UCY data gate and a tiny trained checkpoint."""
+"""Shared fixtures: the ETH/UCY data gate, a tiny trained checkpoint, the bench scripts."""
 from __future__ import annotations
 
+import importlib
 import os
+from collections.abc import Callable
+from types import ModuleType
 from pathlib import Path
 
 import pytest
@@ -37,3 +40,11 @@ def smoke_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("smoke-run")
     train(load_config(ROOT / "configs" / "smoke.toml"), out, show_progress=False)
     return out
+
+
+@pytest.fixture
+def bench_module(monkeypatch) -> Callable[[str], ModuleType]:
+    """Imports a script of bench/ by name; bench/ goes on the path because the scripts import
+    each other (the runner, the plan) by file name."""
+    monkeypatch.syspath_prepend(str(ROOT / "bench"))
+    return importlib.import_module

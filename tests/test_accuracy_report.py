@@ -77,12 +77,8 @@ def test_summary_replaces_only_the_generated_block(accuracy, tmp_path, monkeypat
     assert "stale" not in text and "accuracy-y.md" in text
 
 
-def test_plan_covers_every_variant_and_scene_with_repo_relative_commands(monkeypatch):
-    monkeypatch.syspath_prepend(str(SCRIPT.parent))  # the bench scripts import their runner
-    spec = importlib.util.spec_from_file_location("accuracy_plan", SCRIPT.with_name(
-        "accuracy_plan.py"))
-    plan = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(plan)
+def test_plan_covers_every_variant_and_scene_with_repo_relative_commands(bench_module):
+    plan = bench_module("accuracy_plan")
     from gcf_rt.contract import VARIANTS
     from gcf_train.data.eth_ucy import SCENES
 
@@ -106,12 +102,12 @@ def test_plan_covers_every_variant_and_scene_with_repo_relative_commands(monkeyp
         assert (root / train[train.index("--config") + 1]).is_file()
 
 
-def test_zoo_publishes_checkpoints_with_their_sha256_and_test_metrics(tmp_path, monkeypatch):
+def test_zoo_publishes_checkpoints_with_their_sha256_and_test_metrics(tmp_path, monkeypatch,
+                                                                     bench_module):
     import hashlib
     import json
 
-    monkeypatch.syspath_prepend(str(SCRIPT.parent))
-    import accuracy_results as results
+    results = bench_module("accuracy_results")
 
     monkeypatch.setattr(results, "PER_RUN", tmp_path / "records")
     monkeypatch.setattr(results, "ZOO", tmp_path / "zoo")

@@ -7,13 +7,9 @@ from pathlib import Path
 
 import pytest
 
-BENCH = Path(__file__).resolve().parents[1] / "bench"
-
-
 @pytest.fixture
-def finetune(tmp_path, monkeypatch):
-    monkeypatch.syspath_prepend(str(BENCH))
-    import finetune
+def finetune(tmp_path, monkeypatch, bench_module):
+    finetune = bench_module("finetune")
 
     monkeypatch.setattr(finetune, "ROOT", tmp_path)
     monkeypatch.setattr(finetune, "RESULTS", tmp_path / "results")

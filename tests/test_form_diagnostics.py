@@ -2,19 +2,13 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import pytest
 
-BENCH = Path(__file__).resolve().parents[1] / "bench"
-
 
 @pytest.fixture
-def diagnostics(monkeypatch):
-    monkeypatch.syspath_prepend(str(BENCH))
-    import form_diagnostics
-
-    return form_diagnostics
+def diagnostics(bench_module):
+    return bench_module("form_diagnostics")
 
 
 def test_diagnostics_read_the_checkpoint_s_own_lambda_and_gate(diagnostics, smoke_run):

@@ -1,20 +1,13 @@
 """bench/situations.py: the per-situation terciles that pair two checkpoints' errors."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-BENCH = Path(__file__).resolve().parents[1] / "bench"
-
 
 @pytest.fixture
-def situations(monkeypatch):
-    monkeypatch.syspath_prepend(str(BENCH))
-    import situations
-
-    return situations
+def situations(bench_module):
+    return bench_module("situations")
 
 
 def test_terciles_split_scenes_evenly_and_pair_the_errors(situations):

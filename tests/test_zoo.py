@@ -32,10 +32,10 @@ def test_every_scene_is_published_or_owed():
     assert {p.stem for p in ZOO.glob("*.pt")} == set(INDEX["models"])
 
 
-def test_publishing_on_a_fresh_clone_keeps_what_is_published(tmp_path, monkeypatch):
+def test_publishing_on_a_fresh_clone_keeps_what_is_published(tmp_path, monkeypatch,
+                                                             bench_module):
     """runs/ is not committed: a finished record whose run folder is gone keeps its zoo file."""
-    monkeypatch.syspath_prepend(str(ZOO.parents[1] / "bench"))
-    import accuracy_results
+    accuracy_results = bench_module("accuracy_results")
 
     monkeypatch.setattr(accuracy_results, "PER_RUN", tmp_path / "records")
     monkeypatch.setattr(accuracy_results, "ZOO", tmp_path / "zoo")
