@@ -71,6 +71,7 @@ def test_data_synth_writes_a_track_csv(tmp_path):
     (["train", "--config", str(ROOT / "configs" / "smoke.toml"), "--out", "x", "--variant",
       "gfc"], "did you mean 'gcf'"),
     (["eval", "--ckpt", "missing.pt"], "no such checkpoint"),
+    (["eval", "--ckpt", "missing.pt", "--split", "valid"], "is not train, val or test"),
     (["data", "synth", "--scenario", "roundabout", "--out", "x.csv"], "is not one of"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message):

@@ -95,9 +95,10 @@ def evaluate(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),
     """World-frame minADE/minFDE@k, MR-2/3, CVaR-20 % and brier-minFDE, beside constant velocity,
     and the model's closest-mode NLL and top-mode ECE."""
     from gcf_train.checkpoint import load_checkpoint
+    from gcf_train.data.sources import SPLITS
     from gcf_train.evaluate import evaluate as run_eval
 
-    if split not in ("train", "val", "test"):
+    if split not in SPLITS:
         raise GcfError(f"--split {split!r} is not train, val or test")
     checkpoint = load_checkpoint(ckpt)
     checkpoint.model.set_temperature(temperature)

@@ -16,7 +16,6 @@ from gcf_rt.errors import GcfError
 from gcf_rt.tracks import TrackTable, read_tracks_csv, table_from_arrays
 
 SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
-SPLITS = ("train", "val", "test")
 # Held-out scene value that trains on every recording's train part and validates on every val part.
 ALL = "all"
 STEP_S = 0.4  # annotation interval of every ETH/UCY file (2.5 Hz)

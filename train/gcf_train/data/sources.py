@@ -18,6 +18,8 @@ from gcf_rt.tracks import TrackTable, read_tracks_csv, resample
 from gcf_train.config import DataConfig
 from gcf_train.data import cache, eth_ucy
 
+SPLITS = ("train", "val", "test")
+
 
 def recordings(config: DataConfig, split: str) -> tuple[list[str], Callable[[str], TrackTable]]:
     """The recordings of a split, as cache-keyable names, and how to read one."""
