@@ -113,7 +113,7 @@ def eth_ucy_tables(cells: Cells) -> list[str]:
         row = [pair(*c, "+.1f", " %") if c else "" for c in changes]
         avg = pair(*np.mean(present, 0), "+.1f", " %")
         if len(present) < len(ETH_UCY):
-            avg += f" ({len(present)} scenes)"
+            avg += f" ({len(present)} of {len(ETH_UCY)} scenes)"
         lines.append(f"| {NAMES[variant]} | " + " | ".join(row) + f" | {avg} |")
     return lines
 

@@ -35,7 +35,7 @@ def test_change_against_base_per_scene_and_average(accuracy):
     gcf_row = next(line for line in text.splitlines() if line.startswith("| GCF |"))
     # hotel -10 % / -25 %, zara1 +10 % / 0 %: average 0 % / -12.5 % over the two scenes.
     assert "-10.0 % / -25.0 %" in gcf_row and "+10.0 % / +0.0 %" in gcf_row
-    assert "+0.0 % / -12.5 % (2 scenes)" in gcf_row
+    assert "+0.0 % / -12.5 % (2 of 5 scenes)" in gcf_row
     ours = next(line for line in text.splitlines() if line.startswith("| GCF (ours) |"))
     assert ours.endswith("|  |"), "no ETH/UCY average until all five scenes are in"
     assert "| hotel | GCF | 0.180 | 0.300 | 0.100 | 0.050 | 0.600 | 2/3 | 200 (1) |" in text
