@@ -3,7 +3,8 @@
 The study's top-mode ECE (T = 1) is about 0.30 on hotel and zara2 and 0.05-0.10 elsewhere.
 Those two held-out scenes have many people standing still; this splits the scored scenes by the
 target's speed at t0 and reports, per group, the share of scenes, the mean top-mode probability,
-how often the top mode is the closest one (the ECE's "correct"), and the ECE at T = 1, at the
+how often the top mode is the closest one (the ECE's "correct"), the largest eq. (24) soft label
+of its future (what training pulls the top probability towards), and the ECE at T = 1, at the
 one temperature an export fits on the checkpoint's validation scenes, and at one temperature
 per group fitted on that group's validation scenes (what conditioning T on speed would give).
 
@@ -21,13 +22,15 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from gcf_rt.scene import Scenes, normalize
 from gcf_train.calibration import (fit_temperature, scores_from_probabilities,
                                    tempered_probabilities)
-from gcf_train.checkpoint import load_checkpoint
+from gcf_train.checkpoint import Checkpoint, load_checkpoint
 from gcf_train.data.sources import load_split
 from gcf_train.inference import predict_normalized
+from gcf_train.losses.soft_label import SoftLabelCrossEntropy, mode_distances
 from gcf_train.metrics.calibration import TopModeECE, closest_mode
 
 # Below this speed at t0 a target counts as standing (pedestrians walk at 1-1.5 m/s).
@@ -44,10 +47,10 @@ def motion_groups(scenes: Scenes, dt: float) -> dict[str, np.ndarray]:
 
 
 def group_rows(groups: dict[str, np.ndarray], predictions: np.ndarray, future: np.ndarray,
-               probabilities: dict[str, np.ndarray]) -> list[dict]:
+               probabilities: dict[str, np.ndarray], label_peak: np.ndarray) -> list[dict]:
     """Per non-empty group: its scenes and share, how often the top mode is the closest (the
-    same at every temperature, which keeps the ranking), and per temperature label the mean
-    top-mode probability and the ECE."""
+    same at every temperature, which keeps the ranking), the mean soft-label peak, and per
+    temperature label the mean top-mode probability and the ECE."""
     rows = []
     for name, mask in groups.items():
         if not mask.any():
@@ -55,7 +58,8 @@ def group_rows(groups: dict[str, np.ndarray], predictions: np.ndarray, future: n
         first = next(iter(probabilities.values()))[mask]
         correct = first.argmax(-1) == closest_mode(predictions[mask], future[mask])
         row = {"group": name, "scenes": int(mask.sum()), "share": float(mask.mean()),
-               "top_is_closest": float(correct.mean())}
+               "top_is_closest": float(correct.mean()),
+               "soft_label_peak": float(label_peak[mask].mean())}
         for label, p in probabilities.items():
             ece = TopModeECE()
             ece.update(predictions[mask], p[mask], future[mask])
@@ -66,13 +70,13 @@ def group_rows(groups: dict[str, np.ndarray], predictions: np.ndarray, future: n
 
 def markdown(rows: list[dict]) -> str:
     labels = [key for key in rows[0] if isinstance(rows[0][key], dict)]
-    lines = ["| group | scenes | share | top mode is the closest | "
+    lines = ["| group | scenes | share | top mode is the closest | soft-label peak | "
              + " | ".join(f"mean top p, {t} | ECE, {t}" for t in labels) + " |",
-             "|---|---|---|---|" + "---|---|" * len(labels)]
+             "|---|---|---|---|---|" + "---|---|" * len(labels)]
     for r in rows:
         cells = " | ".join(f"{r[t]['confidence']:.3f} | {r[t]['ECE']:.3f}" for t in labels)
         lines.append(f"| {r['group']} | {r['scenes']:,} | {r['share']:.0%} | "
-                     f"{r['top_is_closest']:.3f} | {cells} |")
+                     f"{r['top_is_closest']:.3f} | {r['soft_label_peak']:.3f} | {cells} |")
     return "\n".join(lines)
 
 
@@ -82,6 +86,15 @@ def group_temperatures(scores: np.ndarray, closest: np.ndarray, groups: dict[str
     fitted on that group's scenes alone; ``fallback`` for a group with none."""
     return {name: fit_temperature(scores[mask], closest[mask]) if mask.any() else fallback
             for name, mask in list(groups.items())[1:]}
+
+
+def soft_label_peak(checkpoint: Checkpoint, scenes: Scenes) -> np.ndarray:
+    """Per scene [B], the largest eq. (24) soft label that the training loss gives its future
+    over the K modes of the checkpoint's bank: the top probability the head is trained towards."""
+    future = torch.from_numpy(normalize(scenes).target_future)
+    distances = mode_distances(future, checkpoint.model.modes)
+    loss = SoftLabelCrossEntropy(checkpoint.config.loss.soft_label_distance)
+    return loss.labels(distances).max(-1).values.numpy()
 
 
 def top_k_outputs(model, scenes: Scenes, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -116,7 +129,8 @@ def diagnose(path: Path, split: str) -> dict:
     labels = {"T = 1": tempered_probabilities(scores, 1.0),
               f"fitted T = {one:.3g}": tempered_probabilities(scores, one),
               "T per group": tempered_probabilities(scores, per_group[:, None])}
-    rows = group_rows(groups, trajectories, scenes.target_future, labels)
+    rows = group_rows(groups, trajectories, scenes.target_future, labels,
+                      soft_label_peak(checkpoint, scenes))
     return {"checkpoint": str(path), "split": split, "top_k": k, "temperature": one,
             "temperature_per_group": fits, "standing_m_s": STANDING_M_S, "rows": rows}
 

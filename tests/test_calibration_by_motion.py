@@ -30,7 +30,9 @@ def test_each_group_gets_its_own_accuracy_confidence_and_ece(by_motion):
     p = np.array([[0.9, 0.1], [0.9, 0.1], [0.3, 0.7], [0.3, 0.7]])
     groups = {"right": np.array([1, 1, 0, 0], bool), "wrong": np.array([0, 0, 1, 1], bool),
               "nobody": np.zeros(4, bool)}
-    rows = {r["group"]: r for r in by_motion.group_rows(groups, predictions, future, {"T": p})}
+    peak = np.array([0.2, 0.4, 0.3, 0.3])
+    rows = {r["group"]: r for r in by_motion.group_rows(groups, predictions, future, {"T": p},
+                                                        peak)}
     assert set(rows) == {"right", "wrong"}  # an empty group has no row
     assert rows["right"]["top_is_closest"] == 1.0 and rows["wrong"]["top_is_closest"] == 0.0
     assert rows["right"]["T"]["confidence"] == pytest.approx(0.9)
@@ -38,7 +40,8 @@ def test_each_group_gets_its_own_accuracy_confidence_and_ece(by_motion):
     assert rows["wrong"]["T"]["ECE"] == pytest.approx(0.7)  # confident 0.7, never right
     assert rows["wrong"]["share"] == 0.5
     table = by_motion.markdown(list(rows.values()))
-    assert "| right | 2 | 50% | 1.000 | 0.900 | 0.100 |" in table
+    assert rows["right"]["soft_label_peak"] == pytest.approx(0.3)
+    assert "| right | 2 | 50% | 1.000 | 0.300 | 0.900 | 0.100 |" in table
 
 
 def test_a_checkpoint_is_diagnosed_at_t1_and_its_fitted_temperature(by_motion, smoke_run):
@@ -50,6 +53,7 @@ def test_a_checkpoint_is_diagnosed_at_t1_and_its_fitted_temperature(by_motion, s
     assert labels == ["T = 1", f"fitted T = {found['temperature']:.3g}", "T per group"]
     assert all(0.0 <= every[t]["ECE"] <= 1.0 for t in labels)
     assert len(found["temperature_per_group"]) == 2  # standing and moving
+    assert 0.0 < every["soft_label_peak"] <= 1.0
 
 
 def test_each_group_s_temperature_is_fitted_on_its_own_scenes(by_motion):

@@ -23,7 +23,9 @@ class SoftLabelCrossEntropy(nn.Module):
             raise ValueError(f"distance must be 'norm' or 'squared', got {distance!r}")
         self.squared = distance == "squared"
 
+    def labels(self, distances: torch.Tensor) -> torch.Tensor:
+        """The eq. (24) soft labels l [B, K] of the mode distances [B, K]."""
+        return torch.softmax(-(distances ** 2 if self.squared else distances), dim=-1)
+
     def forward(self, scores: torch.Tensor, distances: torch.Tensor) -> torch.Tensor:
-        delta = distances ** 2 if self.squared else distances
-        labels = torch.softmax(-delta, dim=-1)
-        return -(labels * torch.log_softmax(scores, dim=-1)).sum(-1).mean()
+        return -(self.labels(distances) * torch.log_softmax(scores, dim=-1)).sum(-1).mean()
