@@ -32,6 +32,7 @@ from gcf_train.data.sources import load_split
 from gcf_train.inference import predict_normalized
 from gcf_train.losses.soft_label import SoftLabelCrossEntropy, mode_distances
 from gcf_train.metrics.calibration import TopModeECE, closest_mode
+from gcf_train.model import GContextFormer
 
 # Below this speed at t0 a target counts as standing (pedestrians walk at 1-1.5 m/s).
 STANDING_M_S = 0.2
@@ -97,7 +98,7 @@ def soft_label_peak(checkpoint: Checkpoint, scenes: Scenes) -> np.ndarray:
     return loss.labels(distances).max(-1).values.numpy()
 
 
-def top_k_outputs(model, scenes: Scenes, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def top_k_outputs(model: GContextFormer, scenes: Scenes, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The world-frame top-k trajectories [B, k, T, 2], the kept scores [B, k] (log p at T = 1,
     which ``tempered_probabilities`` turns into the graph's output at any T) and the index of
     the closest kept mode [B]."""
@@ -126,10 +127,10 @@ def diagnose(path: Path, split: str) -> dict:
     per_group = np.ones(len(scores))
     for name, temperature in fits.items():
         per_group[groups[name]] = temperature
-    labels = {"T = 1": tempered_probabilities(scores, 1.0),
-              f"fitted T = {one:.3g}": tempered_probabilities(scores, one),
-              "T per group": tempered_probabilities(scores, per_group[:, None])}
-    rows = group_rows(groups, trajectories, scenes.target_future, labels,
+    tempered = {"T = 1": tempered_probabilities(scores, 1.0),
+                f"fitted T = {one:.3g}": tempered_probabilities(scores, one),
+                "T per group": tempered_probabilities(scores, per_group[:, None])}
+    rows = group_rows(groups, trajectories, scenes.target_future, tempered,
                       soft_label_peak(checkpoint, scenes))
     return {"checkpoint": str(path), "split": split, "top_k": k, "temperature": one,
             "temperature_per_group": fits, "standing_m_s": STANDING_M_S, "rows": rows}
