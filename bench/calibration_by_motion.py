@@ -98,7 +98,8 @@ def soft_label_peak(checkpoint: Checkpoint, scenes: Scenes) -> np.ndarray:
     return loss.labels(distances).max(-1).values.numpy()
 
 
-def top_k_outputs(model: GContextFormer, scenes: Scenes, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def top_k_outputs(model: GContextFormer, scenes: Scenes,
+                  k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The world-frame top-k trajectories [B, k, T, 2], the kept scores [B, k] (log p at T = 1,
     which ``tempered_probabilities`` turns into the graph's output at any T) and the index of
     the closest kept mode [B]."""
