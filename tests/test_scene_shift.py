@@ -1,0 +1,43 @@
+"""bench/scene_shift.py: the speed of a scene's walkers and the mode bank's reach."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture
+def scene_shift(bench_module):
+    return bench_module("scene_shift")
+
+
+def test_mean_speed_is_per_observed_step(scene_shift):
+    obs = np.zeros((2, 8, 2))
+    obs[0, :, 0] = np.arange(8) * 0.4  # 0.4 m a step of 0.4 s: 1 m/s
+    obs[1, :, 1] = np.arange(8) * 0.2  # 0.5 m/s
+    speed = scene_shift.mean_speed(SimpleNamespace(target_obs=obs), dt=0.4)
+    np.testing.assert_allclose(speed, [1.0, 0.5])
+
+
+def test_a_checkpoint_s_shift_covers_train_and_test(scene_shift, smoke_run):
+    row = scene_shift.shift(smoke_run / "best.pt")
+    for split in ("train", "test"):
+        assert row[split]["scenes"] > 0
+        assert 0.0 < row[split]["speed_median"] <= row[split]["speed_p90"]
+        assert row[split]["bank_min_fde"] >= 0.0
+    assert f"| {row['data']} | {row['k_modes']} |" in scene_shift.markdown([row])
+
+
+def test_the_bank_reaches_a_future_that_is_one_of_its_modes(scene_shift, smoke_run):
+    from gcf_rt.scene import normalize
+    from gcf_train.checkpoint import load_checkpoint
+    from gcf_train.data.sources import load_split
+
+    checkpoint = load_checkpoint(smoke_run / "best.pt")
+    scenes = load_split(checkpoint.config.data, checkpoint.spec, "val")
+    futures = normalize(scenes).target_future
+    reach = scene_shift.bank_reach(scenes, np.concatenate([futures[:1], futures[1:2] + 5.0]))
+    assert reach[0] == pytest.approx(0.0, abs=1e-5)  # its own future is in the bank
+    to_first = np.hypot(*(futures[1, -1] - futures[0, -1]))
+    assert reach[1] == pytest.approx(min(to_first, 5.0 * np.sqrt(2.0)), rel=1e-5)
