@@ -4,8 +4,8 @@ from __future__ import annotations
 import importlib
 import os
 from collections.abc import Callable
-from types import ModuleType
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
