@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from gcf_rt.scene import Scenes, normalize
+from gcf_rt.scene import NormalizedScenes, Scenes, normalize
 from gcf_train.calibration import (fit_temperature, scores_from_probabilities,
                                    tempered_probabilities)
 from gcf_train.checkpoint import Checkpoint, load_checkpoint
@@ -89,22 +89,20 @@ def group_temperatures(scores: np.ndarray, closest: np.ndarray, groups: dict[str
             for name, mask in list(groups.items())[1:]}
 
 
-def soft_label_peak(checkpoint: Checkpoint, scenes: Scenes) -> np.ndarray:
+def soft_label_peak(checkpoint: Checkpoint, norm: NormalizedScenes) -> np.ndarray:
     """Per scene [B], the largest eq. (24) soft label that the training loss gives its future
     over the K modes of the checkpoint's bank: the top probability the head is trained towards."""
-    future = torch.from_numpy(normalize(scenes).target_future)
-    distances = mode_distances(future, checkpoint.model.modes)
+    distances = mode_distances(torch.from_numpy(norm.target_future), checkpoint.model.modes)
     loss = SoftLabelCrossEntropy(checkpoint.config.loss.soft_label_distance)
     return loss.labels(distances).max(-1).values.numpy()
 
 
-def top_k_outputs(model: GContextFormer, scenes: Scenes,
+def top_k_outputs(model: GContextFormer, scenes: Scenes, norm: NormalizedScenes,
                   k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The world-frame top-k trajectories [B, k, T, 2], the kept scores [B, k] (log p at T = 1,
-    which ``tempered_probabilities`` turns into the graph's output at any T) and the index of
-    the closest kept mode [B]."""
+    """For ``scenes`` and their normalised twin ``norm``: the world-frame top-k trajectories
+    [B, k, T, 2], the kept scores [B, k] (log p at T = 1, which ``tempered_probabilities`` turns
+    into the graph's output at any T) and the index of the closest kept mode [B]."""
     model.set_temperature(1.0)
-    norm = normalize(scenes)
     trajectories, probabilities, _ = predict_normalized(model, norm, k)
     world = norm.frame.inverse(trajectories)
     closest = closest_mode(world, scenes.target_future)
@@ -118,10 +116,11 @@ def diagnose(path: Path, split: str) -> dict:
     checkpoint = load_checkpoint(path)
     data, spec, k = checkpoint.config.data, checkpoint.spec, checkpoint.config.model.top_k
     val = load_split(data, spec, "val")  # what the export's fit sees
-    _, val_scores, val_closest = top_k_outputs(checkpoint.model, val, k)
+    _, val_scores, val_closest = top_k_outputs(checkpoint.model, val, normalize(val), k)
     # Scored like the study's `gcf eval`: every window (stride 1).
     scenes = load_split(replace(data, eval_stride=1), spec, split)
-    trajectories, scores, _ = top_k_outputs(checkpoint.model, scenes, k)
+    norm = normalize(scenes)
+    trajectories, scores, _ = top_k_outputs(checkpoint.model, scenes, norm, k)
     groups, val_groups = motion_groups(scenes, spec.dt), motion_groups(val, spec.dt)
     one = fit_temperature(val_scores, val_closest)
     fits = group_temperatures(val_scores, val_closest, val_groups, one)
@@ -132,7 +131,7 @@ def diagnose(path: Path, split: str) -> dict:
                 f"fitted T = {one:.3g}": tempered_probabilities(scores, one),
                 "T per group": tempered_probabilities(scores, per_group[:, None])}
     rows = group_rows(groups, trajectories, scenes.target_future, tempered,
-                      soft_label_peak(checkpoint, scenes))
+                      soft_label_peak(checkpoint, norm))
     return {"checkpoint": str(path), "split": split, "top_k": k, "temperature": one,
             "temperature_per_group": fits, "standing_m_s": STANDING_M_S, "rows": rows}
 

@@ -20,6 +20,7 @@ import numpy as np
 from gcf_rt.scene import Scenes, normalize
 from gcf_train.checkpoint import load_checkpoint
 from gcf_train.data.sources import load_split
+from gcf_train.metrics.min_fde import min_fde
 
 COMPARED = ("train", "test")  # what the model trained on, what it is scored on
 
@@ -33,8 +34,7 @@ def mean_speed(scenes: Scenes, dt: float) -> np.ndarray:
 def bank_reach(scenes: Scenes, modes: np.ndarray) -> np.ndarray:
     """Per scene [B], the smallest distance between the future's endpoint and any bank mode's
     [K, T, 2] endpoint, in the target frame (metres)."""
-    end = normalize(scenes).target_future[:, -1]
-    return np.hypot(*(end[:, None] - modes[None, :, -1]).transpose(2, 0, 1)).min(1)
+    return min_fde(modes[None], normalize(scenes).target_future)  # the bank as every scene's k
 
 
 def shift(path: Path) -> dict:
