@@ -4,7 +4,10 @@ Per checkpoint: the targets' mean observed speed (median and 90th percentile) on
 its scored split, and the mode bank's own reach there: the mean over scenes of the smallest
 final displacement between the future and any of the K bank modes (eq. 19's modes, before the
 model refines them), in the target frame. A bank built from slower walkers than the scored ones
-cannot reach their endpoints, and the refinement has to make up the rest.
+cannot reach their endpoints, and the refinement has to make up the rest. The speed-unit reach
+asks whether a bank in units of speed would: the same k-means (eq. 1, the preset's smoothing and
+sub-segments) over the training futures divided by their target's observed speed, every mode then
+stretched by the scored scene's own speed.
 
     python bench/scene_shift.py runs/accuracy/{eth,hotel,univ,zara1,zara2}-gcf-s0/best.pt \
         [--json bench/results/scene-shift-gcf-s0.json]
@@ -20,9 +23,13 @@ import numpy as np
 from gcf_rt.scene import Scenes, normalize
 from gcf_train.checkpoint import load_checkpoint
 from gcf_train.data.sources import load_split
+from gcf_train.config import RunConfig
 from gcf_train.metrics.min_fde import min_fde
+from gcf_train.modes import fit_motion_modes, mode_bank_futures
+from gcf_train.train import normalized_futures
 
 COMPARED = ("train", "test")  # what the model trained on, what it is scored on
+STANDING_SPEED = 0.1  # m/s; slower walkers count as this fast, so a near-zero speed cannot blow up a future
 
 
 def mean_speed(scenes: Scenes, dt: float) -> np.ndarray:
@@ -31,10 +38,21 @@ def mean_speed(scenes: Scenes, dt: float) -> np.ndarray:
     return np.hypot(steps[..., 0], steps[..., 1]).mean(1) / dt
 
 
-def bank_reach(scenes: Scenes, modes: np.ndarray) -> np.ndarray:
+def bank_reach(scenes: Scenes, modes: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
     """Per scene [B], the smallest distance between the future's endpoint and any bank mode's
-    [K, T, 2] endpoint, in the target frame (metres)."""
-    return min_fde(modes[None], normalize(scenes).target_future)  # the bank as every scene's k
+    [K, T, 2] endpoint, in the target frame (metres); ``scale`` [B] stretches the whole bank per
+    scene (None: the bank as built)."""
+    banks = modes[None] if scale is None else modes[None] * scale[:, None, None, None]
+    return min_fde(banks, normalize(scenes).target_future)
+
+
+def speed_unit_bank(train: Scenes, config: RunConfig, dt: float) -> np.ndarray:
+    """The run's k-means bank [K, T, 2] rebuilt over futures in units of their observed speed
+    (seconds: metres over m/s)."""
+    speed = np.maximum(mean_speed(train, dt), STANDING_SPEED)[:, None, None]
+    futures = mode_bank_futures(normalized_futures(train) / speed, config.train.mode_smoothing,
+                                config.train.mode_segments)
+    return fit_motion_modes(futures, config.model.k_modes, config.train.kmeans_seed)
 
 
 def shift(path: Path) -> dict:
@@ -42,22 +60,27 @@ def shift(path: Path) -> dict:
     data, spec = checkpoint.config.data, checkpoint.spec
     modes = checkpoint.model.modes.numpy()
     row = {"checkpoint": str(path), "data": data.name, "k_modes": len(modes)}
-    for split in COMPARED:
-        scenes = load_split(data, spec, split)
+    splits = {split: load_split(data, spec, split) for split in COMPARED}
+    unit_bank = speed_unit_bank(splits["train"], checkpoint.config, spec.dt)
+    for split, scenes in splits.items():
         speed = mean_speed(scenes, spec.dt)
+        stretch = np.maximum(speed, STANDING_SPEED)
         row[split] = {"scenes": len(speed), "speed_median": float(np.median(speed)),
                       "speed_p90": float(np.quantile(speed, 0.9)),
-                      "bank_min_fde": float(bank_reach(scenes, modes).mean())}
+                      "bank_min_fde": float(bank_reach(scenes, modes).mean()),
+                      "speed_unit_bank_min_fde": float(bank_reach(scenes, unit_bank, stretch).mean())}
     return row
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| data | K | " + " | ".join(f"{s}: speed median / p90 (m/s) | {s}: bank minFDE"
+    lines = ["| data | K | " + " | ".join(f"{s}: speed median / p90 (m/s) | {s}: bank minFDE | "
+                                          f"{s}: speed-unit bank minFDE"
                                           for s in COMPARED) + " |",
-             "|---|---|" + "---|---|" * len(COMPARED)]
+             "|---|---|" + "---|---|---|" * len(COMPARED)]
     for r in rows:
         cells = " | ".join(f"{r[s]['speed_median']:.2f} / {r[s]['speed_p90']:.2f} | "
-                           f"{r[s]['bank_min_fde']:.3f}" for s in COMPARED)
+                           f"{r[s]['bank_min_fde']:.3f} | {r[s]['speed_unit_bank_min_fde']:.3f}"
+                           for s in COMPARED)
         lines.append(f"| {r['data']} | {r['k_modes']} | {cells} |")
     return "\n".join(lines)
 

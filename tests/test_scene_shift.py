@@ -41,3 +41,31 @@ def test_the_bank_reaches_a_future_that_is_one_of_its_modes(scene_shift, smoke_r
     assert reach[0] == pytest.approx(0.0, abs=1e-5)  # its own future is in the bank
     to_first = np.hypot(*(futures[1, -1] - futures[0, -1]))
     assert reach[1] == pytest.approx(min(to_first, 5.0 * np.sqrt(2.0)), rel=1e-5)
+
+
+def test_a_speed_unit_bank_stretches_to_each_walker_s_speed(scene_shift, smoke_run):
+    from dataclasses import replace
+
+    from gcf_train.checkpoint import load_checkpoint
+    from gcf_train.config import with_updates
+    from gcf_train.data.sources import load_split
+    from gcf_train.modes import fit_motion_modes
+    from gcf_train.train import normalized_futures
+
+    checkpoint = load_checkpoint(smoke_run / "best.pt")
+    spec = checkpoint.spec
+    config = with_updates(checkpoint.config, model={"k_modes": 1, "top_k": 1},
+                          train={"mode_smoothing": 1, "mode_segments": []})
+    speed = np.array([1.0, 2.0])  # two walkers on one straight line, one twice as fast
+
+    def along_x(steps: np.ndarray) -> np.ndarray:
+        return np.stack([speed[:, None] * spec.dt * steps, np.zeros((2, len(steps)))], -1)
+
+    scenes = replace(load_split(checkpoint.config.data, spec, "val").take(slice(0, 2)),
+                     target_obs=along_x(np.arange(1 - spec.t_obs, 1)),
+                     target_future=along_x(np.arange(1, spec.t_pred + 1)))
+    bank = scene_shift.speed_unit_bank(scenes, config, spec.dt)
+    np.testing.assert_allclose(scene_shift.bank_reach(scenes, bank, speed), 0.0, atol=1e-5)
+    metres_bank = fit_motion_modes(normalized_futures(scenes), 1)  # their mean path
+    half_gap = 0.5 * spec.dt * spec.t_pred  # each endpoint is this far from the mean's
+    np.testing.assert_allclose(scene_shift.bank_reach(scenes, metres_bank), half_gap, rtol=1e-5)
