@@ -21,6 +21,14 @@ def test_terciles_split_scenes_evenly_and_pair_the_errors(situations):
     assert "+300.0 %" in situations.markdown(rows, "a", "b")  # the all row: 4 against 1
 
 
+def test_tied_values_share_the_lower_tercile_and_an_empty_one_is_left_out(situations):
+    values = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0])  # five standing targets
+    rows = situations.tercile_table({"speed": values}, {"m": values})
+    assert [(r["tercile"], r["scenes"]) for r in rows[1:]] == [("low", 5), ("mid", 1), ("high", 3)]
+    rows = situations.tercile_table({"speed": np.r_[np.zeros(7), 1.0, 2.0]}, {"m": np.ones(9)})
+    assert [(r["tercile"], r["scenes"]) for r in rows[1:]] == [("low", 7), ("high", 2)]
+
+
 def test_a_scene_without_neighbours_counts_as_the_farthest(situations):
     values = np.array([-np.inf, -1.0, -2.0, -3.0, -4.0, -5.0])
     rows = situations.tercile_table({"nearest": values}, {"m": np.arange(6.0)})
@@ -40,4 +48,32 @@ def test_situations_skip_padding_and_the_target_in_its_own_slots(situations):
     assert found["lateral offset at T"][0] == 3.0
     assert found["neighbours"][0] == 1.0
     assert found["nearness of the nearest neighbour"][0] == -4.0
+    assert found["speed at t0"][0] == 1.0
     assert found["speed change over T"][0] == pytest.approx(np.hypot(1, 3) - 1)
+
+
+def test_two_checkpoints_are_compared_on_the_chosen_split(situations, smoke_run, tmp_path,
+                                                          monkeypatch):
+    import json
+    import sys
+
+    out = tmp_path / "situations.json"
+    monkeypatch.setattr(sys, "argv", ["situations.py", str(smoke_run / "best.pt"),
+                                      str(smoke_run / "last.pt"), "--split", "test",
+                                      "--json", str(out)])
+    situations.main()
+    table = json.loads(out.read_text())
+    assert table["split"] == "test"
+    columns = [k for k in table["rows"][0] if k not in ("situation", "tercile", "scenes")]
+    assert [c.split("/")[-1] for c in columns] == ["best.pt)", "last.pt)"]  # one run: by file
+    assert "speed at t0" in {r["situation"] for r in table["rows"]}
+
+
+def test_a_checkpoint_is_not_compared_with_itself(situations, smoke_run, monkeypatch):
+    import sys
+
+    ckpt = str(smoke_run / "best.pt")
+    monkeypatch.setattr(sys, "argv", ["situations.py", ckpt, ckpt])
+    with pytest.raises(SystemExit) as stop:
+        situations.main()
+    assert stop.value.code == 2
