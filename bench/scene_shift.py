@@ -22,14 +22,14 @@ import numpy as np
 
 from gcf_rt.scene import Scenes, normalize
 from gcf_train.checkpoint import load_checkpoint
-from gcf_train.data.sources import load_split
 from gcf_train.config import RunConfig
+from gcf_train.data.sources import load_split
 from gcf_train.metrics.min_fde import min_fde
 from gcf_train.modes import fit_motion_modes, mode_bank_futures
 from gcf_train.train import normalized_futures
 
 COMPARED = ("train", "test")  # what the model trained on, what it is scored on
-STANDING_SPEED = 0.1  # m/s; slower walkers count as this fast, so a near-zero speed cannot blow up a future
+STANDING_SPEED = 0.1  # m/s; slower walkers count as this fast, so no future is divided by ~0
 
 
 def mean_speed(scenes: Scenes, dt: float) -> np.ndarray:
@@ -64,11 +64,11 @@ def shift(path: Path) -> dict:
     unit_bank = speed_unit_bank(splits["train"], checkpoint.config, spec.dt)
     for split, scenes in splits.items():
         speed = mean_speed(scenes, spec.dt)
-        stretch = np.maximum(speed, STANDING_SPEED)
+        unit_reach = bank_reach(scenes, unit_bank, np.maximum(speed, STANDING_SPEED))
         row[split] = {"scenes": len(speed), "speed_median": float(np.median(speed)),
                       "speed_p90": float(np.quantile(speed, 0.9)),
                       "bank_min_fde": float(bank_reach(scenes, modes).mean()),
-                      "speed_unit_bank_min_fde": float(bank_reach(scenes, unit_bank, stretch).mean())}
+                      "speed_unit_bank_min_fde": float(unit_reach.mean())}
     return row
 
 

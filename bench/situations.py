@@ -102,8 +102,8 @@ def main() -> None:
     text = markdown(rows, *names)
     print(text)
     if args.json:
-        args.json.write_text(json.dumps({"checkpoints": [str(p) for p in ckpts], "split": args.split,
-                                         "rows": rows}, indent=1) + "\n")
+        table = {"checkpoints": [str(p) for p in ckpts], "split": args.split, "rows": rows}
+        args.json.write_text(json.dumps(table, indent=1) + "\n")
 
 
 if __name__ == "__main__":
