@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcf_rt.scene import Scenes, normalize
+from gcf_rt.scene import Scenes
 from gcf_train.checkpoint import load_checkpoint
 from gcf_train.config import RunConfig
 from gcf_train.data.sources import load_split
@@ -38,21 +38,27 @@ def mean_speed(scenes: Scenes, dt: float) -> np.ndarray:
     return np.hypot(steps[..., 0], steps[..., 1]).mean(1) / dt
 
 
-def bank_reach(scenes: Scenes, modes: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
-    """Per scene [B], the smallest distance between the future's endpoint and any bank mode's
-    [K, T, 2] endpoint, in the target frame (metres); ``scale`` [B] stretches the whole bank per
-    scene (None: the bank as built)."""
+def bank_reach(futures: np.ndarray, modes: np.ndarray,
+               scale: np.ndarray | None = None) -> np.ndarray:
+    """Per scene [B], the smallest distance between the future's endpoint (target frame,
+    [B, T, 2]) and any bank mode's [K, T, 2] endpoint, in metres; ``scale`` [B] stretches the
+    whole bank per scene (None: the bank as built)."""
     banks = modes[None] if scale is None else modes[None] * scale[:, None, None, None]
-    return min_fde(banks, normalize(scenes).target_future)
+    return min_fde(banks, futures)
 
 
-def speed_unit_bank(train: Scenes, config: RunConfig, dt: float) -> np.ndarray:
-    """The run's k-means bank [K, T, 2] rebuilt over futures in units of their observed speed
-    (seconds: metres over m/s)."""
-    speed = np.maximum(mean_speed(train, dt), STANDING_SPEED)[:, None, None]
-    futures = mode_bank_futures(normalized_futures(train) / speed, config.train.mode_smoothing,
-                                config.train.mode_segments)
-    return fit_motion_modes(futures, config.model.k_modes, config.train.kmeans_seed)
+def walking_speed(speed: np.ndarray) -> np.ndarray:
+    """The speed a bank in speed units is scaled by: no slower than STANDING_SPEED."""
+    return np.maximum(speed, STANDING_SPEED)
+
+
+def speed_unit_bank(futures: np.ndarray, speed: np.ndarray, config: RunConfig) -> np.ndarray:
+    """The run's k-means bank [K, T, 2] rebuilt over training futures [M, T, 2] (target frame)
+    in units of their target's observed speed [M] (seconds: metres over m/s)."""
+    in_seconds = futures / walking_speed(speed)[:, None, None]
+    return fit_motion_modes(mode_bank_futures(in_seconds, config.train.mode_smoothing,
+                                              config.train.mode_segments),
+                            config.model.k_modes, config.train.kmeans_seed)
 
 
 def shift(path: Path) -> dict:
@@ -60,14 +66,15 @@ def shift(path: Path) -> dict:
     data, spec = checkpoint.config.data, checkpoint.spec
     modes = checkpoint.model.modes.numpy()
     row = {"checkpoint": str(path), "data": data.name, "k_modes": len(modes)}
-    splits = {split: load_split(data, spec, split) for split in COMPARED}
-    unit_bank = speed_unit_bank(splits["train"], checkpoint.config, spec.dt)
-    for split, scenes in splits.items():
-        speed = mean_speed(scenes, spec.dt)
-        unit_reach = bank_reach(scenes, unit_bank, np.maximum(speed, STANDING_SPEED))
-        row[split] = {"scenes": len(speed), "speed_median": float(np.median(speed)),
-                      "speed_p90": float(np.quantile(speed, 0.9)),
-                      "bank_min_fde": float(bank_reach(scenes, modes).mean()),
+    scenes = {split: load_split(data, spec, split) for split in COMPARED}
+    speed = {split: mean_speed(s, spec.dt) for split, s in scenes.items()}
+    future = {split: normalized_futures(s) for split, s in scenes.items()}
+    unit_bank = speed_unit_bank(future["train"], speed["train"], checkpoint.config)
+    for split in COMPARED:
+        unit_reach = bank_reach(future[split], unit_bank, walking_speed(speed[split]))
+        row[split] = {"scenes": len(speed[split]), "speed_median": float(np.median(speed[split])),
+                      "speed_p90": float(np.quantile(speed[split], 0.9)),
+                      "bank_min_fde": float(bank_reach(future[split], modes).mean()),
                       "speed_unit_bank_min_fde": float(unit_reach.mean())}
     return row
 

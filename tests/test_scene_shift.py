@@ -37,7 +37,7 @@ def test_the_bank_reaches_a_future_that_is_one_of_its_modes(scene_shift, smoke_r
     checkpoint = load_checkpoint(smoke_run / "best.pt")
     scenes = load_split(checkpoint.config.data, checkpoint.spec, "val")
     futures = normalize(scenes).target_future
-    reach = scene_shift.bank_reach(scenes, np.concatenate([futures[:1], futures[1:2] + 5.0]))
+    reach = scene_shift.bank_reach(futures, np.concatenate([futures[:1], futures[1:2] + 5.0]))
     assert reach[0] == pytest.approx(0.0, abs=1e-5)  # its own future is in the bank
     to_first = np.hypot(*(futures[1, -1] - futures[0, -1]))
     assert reach[1] == pytest.approx(min(to_first, 5.0 * np.sqrt(2.0)), rel=1e-5)
@@ -64,8 +64,9 @@ def test_a_speed_unit_bank_stretches_to_each_walker_s_speed(scene_shift, smoke_r
     scenes = replace(load_split(checkpoint.config.data, spec, "val").take(slice(0, 2)),
                      target_obs=along_x(np.arange(1 - spec.t_obs, 1)),
                      target_future=along_x(np.arange(1, spec.t_pred + 1)))
-    bank = scene_shift.speed_unit_bank(scenes, config, spec.dt)
-    np.testing.assert_allclose(scene_shift.bank_reach(scenes, bank, speed), 0.0, atol=1e-5)
-    metres_bank = fit_motion_modes(normalized_futures(scenes), 1)  # their mean path
+    futures = normalized_futures(scenes)
+    bank = scene_shift.speed_unit_bank(futures, scene_shift.mean_speed(scenes, spec.dt), config)
+    np.testing.assert_allclose(scene_shift.bank_reach(futures, bank, speed), 0.0, atol=1e-5)
+    metres_bank = fit_motion_modes(futures, 1)  # their mean path
     half_gap = 0.5 * spec.dt * spec.t_pred  # each endpoint is this far from the mean's
-    np.testing.assert_allclose(scene_shift.bank_reach(scenes, metres_bank), half_gap, rtol=1e-5)
+    np.testing.assert_allclose(scene_shift.bank_reach(futures, metres_bank), half_gap, rtol=1e-5)
