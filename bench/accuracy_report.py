@@ -75,8 +75,13 @@ def change(metric: str, ours: dict, base: dict) -> float:
     return 100.0 * (ours[metric] / base[metric] - 1.0)
 
 
+def tidy(value: float) -> float:
+    """No "-0.0" in a table from rounding noise."""
+    return round(float(value), 9) + 0.0
+
+
 def pair(ade: float, fde: float, fmt: str = ".3f", unit: str = "") -> str:
-    ade, fde = (round(float(v), 9) + 0.0 for v in (ade, fde))  # no "-0.0" from rounding noise
+    ade, fde = tidy(ade), tidy(fde)
     return f"{ade:{fmt}}{unit} / {fde:{fmt}}{unit}"
 
 
@@ -137,18 +142,25 @@ def detail_table(cells: Cells, runs: list[dict]) -> list[str]:
     return lines
 
 
-def synth_table(cells: Cells) -> list[str]:
-    """Mean ± std over training seeds, and the change against Base paired by seed."""
-    lines = ["| model | seeds | " + " | ".join(METRICS) + " | vs Base minADE | vs Base minFDE |",
-             "|---" * (len(METRICS) + 4) + "|"]
-    base = cells.get(("synth", "base"), {})
+def selected_val_fde(run: dict) -> float:
+    """The validation minFDE of the checkpoint that validation selected."""
+    return run["val_curve"][run["best_epoch"] - 1]["minFDE"]
+
+
+def seeds_table(cells: Cells, runs: list[dict], data: str) -> list[str]:
+    """One data set over training seeds: mean ± std, and the change against Base paired by seed."""
+    lines = ["| model | seeds | validation minFDE | " + " | ".join(METRICS)
+             + " | vs Base minADE | vs Base minFDE |", "|---" * (len(METRICS) + 5) + "|"]
+    base = cells.get((data, "base"), {})
     for variant in SHOWN + ("cv",):
-        by_seed = cells.get(("synth", variant), {})
+        by_seed = cells.get((data, variant), {})
         if not by_seed:
             continue
         if variant == "cv":  # the same test scenes for every seed: one deterministic value
             by_seed = dict([next(iter(by_seed.items()))])
-        row = [mean_std([m[k] for m in by_seed.values()], ".3f") for k in METRICS]
+        val = [selected_val_fde(r) for r in runs if (r["data"], r["variant"]) == (data, variant)]
+        row = [mean_std(val, ".3f")] + [mean_std([m[k] for m in by_seed.values()], ".3f")
+                                        for k in METRICS]
         if variant in ("base", "cv"):
             row += ["", ""]
         else:
@@ -157,6 +169,14 @@ def synth_table(cells: Cells) -> list[str]:
                     for k in ("minADE", "minFDE")]
         lines.append(f"| {NAMES[variant]} | {len(by_seed)} | " + " | ".join(row) + " |")
     return lines
+
+
+def seeded(cells: Cells) -> list[str]:
+    """The data sets that get a table over seeds: the ramp always (the tables above are ETH/UCY
+    only), a scene once any of its variants has more than one seed."""
+    many = {data for (data, variant), by_seed in cells.items()
+            if data == "synth" or (len(by_seed) > 1 and variant != "cv")}
+    return [data for data in ("synth", *ETH_UCY) if data in many]
 
 
 # The window of the convergence check: validation gained in a run's last epochs.
@@ -180,7 +200,7 @@ def convergence_table(runs: list[dict]) -> list[str]:
 def mean_std(values: list[float], fmt: str) -> str:
     if len(values) < 2:
         return f"{values[0]:{fmt}}" if values else ""
-    return f"{np.mean(values):{fmt}} ± {np.std(values, ddof=1):{fmt.lstrip('+')}}"
+    return f"{tidy(np.mean(values)):{fmt}} ± {np.std(values, ddof=1):{fmt.lstrip('+')}}"
 
 
 def report(runs: list[dict]) -> str:
@@ -188,9 +208,10 @@ def report(runs: list[dict]) -> str:
     cells = test_metrics(runs)
     parts = eth_ucy_tables(cells) + ["", "All metrics (metres; MR: miss rate at 2 / 3 m):", ""]
     parts += detail_table(cells, runs)
-    if any(data == "synth" for data, _ in cells):
-        parts += ["", ("Synthetic ramp, test seed 201 (mean ± std over training seeds; the change "
-                       "against Base is paired by seed):"), "", *synth_table(cells)]
+    for data in seeded(cells):
+        where = "Synthetic ramp, test seed 201" if data == "synth" else f"{data.upper()}, test"
+        parts += ["", (f"{where} (mean ± std over training seeds; the change against Base is "
+                       "paired by seed):"), "", *seeds_table(cells, runs, data)]
     parts += ["", ("Convergence (every run; the gain is the best validation minFDE's drop below the "
                    f"best before the last {LATE_EPOCHS} epochs):"), "", *convergence_table(runs)]
     return "\n".join(parts) + "\n"

@@ -49,9 +49,25 @@ def test_synthetic_change_is_paired_by_seed(accuracy):
     row = next(line for line in lines if line.startswith("| GCF | 3 |"))
     header = lines.index(next(line for line in lines if line.startswith("| model | seeds |")))
     assert lines[header].count("|") == lines[header + 1].count("|") == row.count("|")
-    assert any(line.startswith("| constant velocity | 1 | 1.000 | 2.000 |") for line in lines)
-    assert "0.500 ± 0.000" in row and "1.217 ± 0.506" in row
+    assert any(line.startswith("| constant velocity | 1 |  | 1.000 | 2.000 |") for line in lines)
+    assert row.startswith("| GCF | 3 | 0.400 ± 0.000 | 0.500 ± 0.000 | 1.217 ± 0.506 |")
     assert row.endswith("| -50.0 ± 0.0 % | -8.3 ± 2.9 % |")
+
+
+def test_a_scene_gets_a_seed_table_once_it_has_a_second_seed(accuracy):
+    runs = [fake_run("zara1", v, 0, 0.2, 0.4) for v in ("gcf", "base")]
+    runs += [fake_run("hotel", "base", 0, 0.20, 0.40, (0.5, 0.3)),
+             fake_run("hotel", "base", 1, 0.20, 0.50, (0.5, 0.4)),
+             fake_run("hotel", "gcf", 0, 0.18, 0.30, (0.3, 0.5)),
+             fake_run("hotel", "gcf", 1, 0.22, 0.45, (0.6, 0.4))]  # -25 %, -10 % minFDE
+    lines = accuracy.report(runs).splitlines()
+    titles = [line for line in lines if "mean ± std over training seeds" in line]
+    assert len(titles) == 1 and titles[0].startswith("HOTEL, test")
+    rows = lines[lines.index(titles[0]) + 4:]
+    # validation minFDE at each run's own best epoch: 0.3 and 0.4 for both models
+    assert rows[0] == ("| GCF | 2 | 0.350 ± 0.071 | 0.200 ± 0.028 | 0.375 ± 0.106 | 0.100 ± 0.000 "
+                       "| 0.050 ± 0.000 | 0.750 ± 0.212 | +0.0 ± 14.1 % | -17.5 ± 10.6 % |")
+    assert rows[1].startswith("| Base, TUTR-style | 2 | 0.350 ± 0.071 | 0.200 ± 0.000 |")
 
 
 def test_convergence_says_why_each_run_stopped_and_what_its_last_epochs_gained(accuracy):
