@@ -165,8 +165,9 @@ def seeds_table(cells: Cells, runs: list[dict], data: str) -> list[str]:
             row += ["", ""]
         else:
             shared = sorted(set(by_seed) & set(base))
-            row += [mean_std([change(k, by_seed[s], base[s]) for s in shared], "+.1f") + " %"
-                    for k in ("minADE", "minFDE")]
+            partial = f" ({len(shared)} paired)" if len(shared) < len(by_seed) else ""
+            row += [mean_std([change(k, by_seed[s], base[s]) for s in shared], "+.1f")
+                    + " %" + partial for k in ("minADE", "minFDE")]
         lines.append(f"| {NAMES[variant]} | {len(by_seed)} | " + " | ".join(row) + " |")
     return lines
 

@@ -68,6 +68,11 @@ def test_a_scene_gets_a_seed_table_once_it_has_a_second_seed(accuracy):
     assert rows[0] == ("| GCF | 2 | 0.350 ± 0.071 | 0.200 ± 0.028 | 0.375 ± 0.106 | 0.100 ± 0.000 "
                        "| 0.050 ± 0.000 | 0.750 ± 0.212 | +0.0 ± 14.1 % | -17.5 ± 10.6 % |")
     assert rows[1].startswith("| Base, TUTR-style | 2 | 0.350 ± 0.071 | 0.200 ± 0.000 |")
+    # a variant with more seeds than Base says on how many pairs its change stands
+    runs.append(fake_run("hotel", "gcf", 2, 0.2, 0.4))
+    lines = accuracy.report(runs).splitlines()
+    row = next(line for line in lines if line.startswith("| GCF | 3 |"))
+    assert row.endswith("| +0.0 ± 14.1 % (2 paired) | -17.5 ± 10.6 % (2 paired) |")
 
 
 def test_convergence_says_why_each_run_stopped_and_what_its_last_epochs_gained(accuracy):
