@@ -75,6 +75,11 @@ def change(metric: str, ours: dict, base: dict) -> float:
     return 100.0 * (ours[metric] / base[metric] - 1.0)
 
 
+def paired_changes(ours: dict[int, dict], base: dict[int, dict], metric: str) -> list[float]:
+    """The change against Base of each seed that both have."""
+    return [change(metric, ours[s], base[s]) for s in sorted(set(ours) & set(base))]
+
+
 def tidy(value: float) -> float:
     """No "-0.0" in a table from rounding noise."""
     return round(float(value), 9) + 0.0
@@ -164,10 +169,10 @@ def seeds_table(cells: Cells, runs: list[dict], data: str) -> list[str]:
         if variant in ("base", "cv"):
             row += ["", ""]
         else:
-            shared = sorted(set(by_seed) & set(base))
-            partial = f" ({len(shared)} paired)" if len(shared) < len(by_seed) else ""
-            row += [mean_std([change(k, by_seed[s], base[s]) for s in shared], "+.1f")
-                    + " %" + partial for k in ("minADE", "minFDE")]
+            changes = {k: paired_changes(by_seed, base, k) for k in ("minADE", "minFDE")}
+            paired = len(changes["minADE"])
+            partial = f" ({paired} paired)" if paired < len(by_seed) else ""
+            row += [mean_std(c, "+.1f") + " %" + partial for c in changes.values()]
         lines.append(f"| {NAMES[variant]} | {len(by_seed)} | " + " | ".join(row) + " |")
     return lines
 
@@ -178,6 +183,69 @@ def seeded(cells: Cells) -> list[str]:
     many = {data for (data, variant), by_seed in cells.items()
             if data == "synth" or (len(by_seed) > 1 and variant != "cv")}
     return [data for data in ("synth", *ETH_UCY) if data in many]
+
+
+# The study's targets: the published state of the art on ETH/UCY, and GCF's gain over its Base
+# on the ramp (percent change, negative is better), the size the paper's own highway gain suggests.
+REFERENCE = "TUTR (published, test-selected)"
+RAMP_GAIN = {"minADE": -5.0, "minFDE": -10.0}
+SCENES_BELOW = 3
+
+
+def seed_mean(by_seed: dict[int, dict], metric: str) -> float:
+    return float(np.mean([m[metric] for m in by_seed.values()]))
+
+
+def verdict(met: bool) -> str:
+    return "**met**" if met else "**missed**"
+
+
+def targets_table(cells: Cells) -> list[str]:
+    """Each target, met or missed, on every seed that has landed (a scene: its seeds' mean)."""
+    name = REFERENCE.split(" (")[0]
+    ref = PUBLISHED[REFERENCE]
+    gcf = {scene: cells.get((scene, "gcf"), {}) for scene in ETH_UCY}
+    base = {scene: cells.get((scene, "base"), {}) for scene in ETH_UCY}
+    seeds = ", ".join(f"{scene} {len(gcf[scene])}" for scene in ETH_UCY)
+    lines = ["| target | status | evidence |", "|---|---|---|"]
+    missing = [scene for scene in ETH_UCY if not gcf[scene]]
+    goal = np.mean([ref[scene] for scene in ETH_UCY], 0)
+    if missing:
+        lines.append(f"| ETH/UCY targets | owed | no GCF run yet on {', '.join(missing)} |")
+    else:
+        ours = [tidy(np.mean([seed_mean(gcf[scene], k) for scene in ETH_UCY]))
+                for k in ("minADE", "minFDE")]
+        lines.append(f"| GCF's five-scene average at or below {name}'s {pair(*goal, '.2f')} | "
+                     f"{verdict(ours[0] <= goal[0] and ours[1] <= goal[1])} | {pair(*ours)} "
+                     f"(GCF seeds per scene: {seeds}) |")
+        below = [scene for scene in ETH_UCY if seed_mean(gcf[scene], "minADE") < ref[scene][0]
+                 and seed_mean(gcf[scene], "minFDE") < ref[scene][1]]
+        lines.append(f"| GCF below {name} (minADE and minFDE) on at least {SCENES_BELOW} of "
+                     f"{len(ETH_UCY)} scenes | {verdict(len(below) >= SCENES_BELOW)} | below on "
+                     f"{', '.join(below) if below else 'none'} |")
+    ramp = {k: paired_changes(cells.get(("synth", "gcf"), {}), cells.get(("synth", "base"), {}), k)
+            for k in RAMP_GAIN}
+    if ramp["minADE"]:
+        met = all(tidy(np.mean(ramp[k])) <= RAMP_GAIN[k] for k in RAMP_GAIN)
+        # where the gain is missing, each component alone against Base says which one fails
+        alone = {v: paired_changes(cells.get(("synth", v), {}), cells.get(("synth", "base"), {}),
+                                   "minFDE") for v in ("g-mae", "g-hid")}
+        alone = [f"{NAMES[v].split(',')[0]} {mean_std(c, '+.1f')} %" for v, c in alone.items() if c]
+        lines.append(f"| GCF against Base on the ramp: {pair(*RAMP_GAIN.values(), '+.0f', ' %')} "
+                     f"or better | {verdict(met)} | "
+                     + " / ".join(mean_std(ramp[k], "+.1f") + " %" for k in RAMP_GAIN)
+                     + f" over {len(ramp['minADE'])} paired seeds"
+                     + ("" if met or not alone else
+                        "; minFDE of each part alone against Base: " + ", ".join(alone)) + " |")
+    paired = {scene: len(set(gcf[scene]) & set(base[scene])) for scene in ETH_UCY}
+    per_scene = {scene: [np.mean(paired_changes(gcf[scene], base[scene], k)) for k in RAMP_GAIN]
+                 for scene in ETH_UCY if paired[scene]}
+    if per_scene:
+        pairs = ", ".join(f"{scene} {paired[scene]}" for scene in per_scene)
+        lines.append(f"| GCF's gain over Base on ETH/UCY (no threshold) | measured | "
+                     f"{pair(*np.mean(list(per_scene.values()), 0), '+.1f', ' %')} averaged over "
+                     f"{len(per_scene)} scenes, each its mean over paired seeds ({pairs}) |")
+    return lines
 
 
 # The window of the convergence check: validation gained in a run's last epochs.
@@ -207,7 +275,9 @@ def mean_std(values: list[float], fmt: str) -> str:
 def report(runs: list[dict]) -> str:
     """The accuracy study as markdown: what bench/README.md quotes."""
     cells = test_metrics(runs)
-    parts = eth_ucy_tables(cells) + ["", "All metrics (metres; MR: miss rate at 2 / 3 m):", ""]
+    parts = ["Targets (test, validation-selected; negative change is better than Base):", "",
+             *targets_table(cells), "", *eth_ucy_tables(cells)]
+    parts += ["", "All metrics (metres; MR: miss rate at 2 / 3 m):", ""]
     parts += detail_table(cells, runs)
     for data in seeded(cells):
         where = "Synthetic ramp, test seed 201" if data == "synth" else f"{data.upper()}, test"

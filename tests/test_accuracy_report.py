@@ -65,14 +65,54 @@ def test_a_scene_gets_a_seed_table_once_it_has_a_second_seed(accuracy):
     assert len(titles) == 1 and titles[0].startswith("HOTEL, test")
     rows = lines[lines.index(titles[0]) + 4:]
     # validation minFDE at each run's own best epoch: 0.3 and 0.4 for both models
-    assert rows[0] == ("| GCF | 2 | 0.350 ± 0.071 | 0.200 ± 0.028 | 0.375 ± 0.106 | 0.100 ± 0.000 "
-                       "| 0.050 ± 0.000 | 0.750 ± 0.212 | +0.0 ± 14.1 % | -17.5 ± 10.6 % |")
+    assert rows[0] == ("| GCF | 2 | 0.350 ± 0.071 | 0.200 ± 0.028 | 0.375 ± 0.106 "
+                       "| 0.100 ± 0.000 | 0.050 ± 0.000 | 0.750 ± 0.212 | +0.0 ± 14.1 % "
+                       "| -17.5 ± 10.6 % |")
     assert rows[1].startswith("| Base, TUTR-style | 2 | 0.350 ± 0.071 | 0.200 ± 0.000 |")
     # a variant with more seeds than Base says on how many pairs its change stands
     runs.append(fake_run("hotel", "gcf", 2, 0.2, 0.4))
     lines = accuracy.report(runs).splitlines()
     row = next(line for line in lines if line.startswith("| GCF | 3 |"))
     assert row.endswith("| +0.0 ± 14.1 % (2 paired) | -17.5 ± 10.6 % (2 paired) |")
+
+
+def target_rows(accuracy, runs: list[dict]) -> dict[str, str]:
+    lines = accuracy.report(runs).splitlines()
+    table = lines[lines.index("| target | status | evidence |") + 2:]
+    rows = table[:next(i for i, line in enumerate(table) if not line.startswith("|"))]
+    return {row.split(" | ")[0].lstrip("| "): row for row in rows}
+
+
+def test_targets_say_met_or_missed_on_every_seed_that_landed(accuracy):
+    published = accuracy.PUBLISHED[accuracy.REFERENCE]
+    # GCF 0.01 m below the reference on eth, hotel and univ, 0.01 m above on zara1 and zara2
+    offsets = {"eth": -.01, "hotel": -.01, "univ": -.01, "zara1": .01, "zara2": .01}
+    runs = [fake_run(scene, "gcf", 0, published[scene][0] + d, published[scene][1] + d)
+            for scene, d in offsets.items()]
+    runs += [fake_run(scene, "base", 0, 1.0, 1.0) for scene in ("eth", "hotel")]
+    runs += [fake_run("synth", "base", s, 1.0, 1.0) for s in (0, 1)]
+    runs += [fake_run("synth", "gcf", s, 0.95, f) for s, f in ((0, 0.88), (1, 0.92))]
+    runs += [fake_run("synth", "g-hid", 0, 1.0, 1.1)]
+    rows = target_rows(accuracy, runs)
+    average, below, ramp, gain = rows.values()
+    assert "**met**" in average and "0.208 / 0.358" in average  # 0.21 / 0.36 less 0.002
+    assert "**met**" in below and below.endswith("below on eth, hotel, univ |")
+    # -5 % / -10 % paired over two seeds meets exactly; the parts alone are not listed then
+    assert "**met**" in ramp and "-5.0 ± 0.0 % / -10.0 ± 2.8 % over 2 paired seeds |" in ramp
+    assert "no threshold" in gain and "over 2 scenes" in gain and "(eth 1, hotel 1)" in gain
+    runs.append(fake_run("synth", "gcf", 2, 0.95, 0.95))  # seed 2 without a Base: not paired
+    runs.append(fake_run("synth", "base", 2, 1.0, 1.0))  # now paired, -5 %: mean -8.3 %
+    runs.append(fake_run("zara1", "gcf", 1, 1.0, 1.0))  # zara1's mean goes far above
+    average, below, ramp, _ = target_rows(accuracy, runs).values()
+    assert "**missed**" in ramp and "over 3 paired seeds" in ramp and "G-HID +10.0 %" in ramp
+    assert "**missed**" in average and "zara1 2" in average
+    assert "**met**" in below
+
+
+def test_targets_are_owed_until_every_scene_has_gcf(accuracy):
+    rows = target_rows(accuracy, [fake_run("hotel", "gcf", 0, 0.1, 0.1)])
+    assert list(rows) == ["ETH/UCY targets"] and "owed" in rows["ETH/UCY targets"]
+    assert "eth, univ, zara1, zara2" in rows["ETH/UCY targets"]
 
 
 def test_convergence_says_why_each_run_stopped_and_what_its_last_epochs_gained(accuracy):
