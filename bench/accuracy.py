@@ -54,6 +54,10 @@ def summarize() -> Path:
         stem.with_suffix(".md").write_text(text)
         print(text)
         accuracy_report.embed_in_readme(text, stem.with_suffix(".md").name)
+        accuracy_report.embed_in_readme(accuracy_report.targets(runs),
+                                        f"bench/results/{stem.with_suffix('.md').name}",
+                                        block="study-targets",
+                                        readme=accuracy_report.PROJECT_README)
         accuracy_report.plot_curves(runs, stem.parent)
     return out
 

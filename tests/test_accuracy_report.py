@@ -136,6 +136,11 @@ def test_summary_replaces_only_the_generated_block(accuracy, tmp_path, monkeypat
     assert text.startswith("intro\n") and text.endswith(f"{accuracy.END}\nclosing words\n")
     assert "| fresher | table |" in text and "fresh |" not in text.replace("fresher", "")
     assert "stale" not in text and "accuracy-y.md" in text
+    other = tmp_path / "PROJECT.md"  # another README, another block: bench/README.md untouched
+    start, end = accuracy.markers("study-targets")
+    other.write_text(f"{start}\nold\n{end}\n")
+    accuracy.embed_in_readme("| targets |\n", "x.md", block="study-targets", readme=other)
+    assert "| targets |" in other.read_text() and readme.read_text() == text
 
 
 def test_plan_covers_every_variant_and_scene_with_repo_relative_commands(bench_module):
@@ -193,3 +198,12 @@ def test_zoo_publishes_checkpoints_with_their_sha256_and_test_metrics(tmp_path, 
     table = accuracy_report.zoo_table(zoo)
     assert entry["sha256"] in table and "0.200 / 0.400" in table
     assert "Not trained yet: hotel" in table
+
+
+def test_both_readmes_carry_the_tables_of_the_committed_records(accuracy, bench_module):
+    """A record committed without rerunning `bench/accuracy.py --summary` fails here."""
+    runs = bench_module("accuracy_results").load_runs()
+    if not runs:
+        pytest.skip("no study records committed")
+    assert accuracy.targets(runs) in accuracy.PROJECT_README.read_text()
+    assert accuracy.report(runs) in accuracy.README.read_text()
