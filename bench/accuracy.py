@@ -62,6 +62,12 @@ def summarize() -> Path:
     return out
 
 
+def summarize_in_fresh_process() -> None:
+    """``--summary`` in a fresh process: a study runs for hours, and the tables of a run that
+    lands should come from the report code as it is then, not as it was when the study began."""
+    subprocess.run([sys.executable, __file__, "--summary"], check=False)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--summary", action="store_true", help="only merge finished runs")
@@ -84,7 +90,7 @@ def main() -> None:
         print(f"{len(jobs)} runs to go, {args.workers} at a time, {threads} thread(s) each",
               flush=True)
         runner.run_all(jobs, lambda job: run_and_record(job, threads), args.workers,
-                       after_each=summarize)
+                       after_each=summarize_in_fresh_process)
     summarize()
     if args.zoo:
         path, index = accuracy_results.publish_zoo(

@@ -207,3 +207,13 @@ def test_both_readmes_carry_the_tables_of_the_committed_records(accuracy, bench_
         pytest.skip("no study records committed")
     assert accuracy.targets(runs) in accuracy.PROJECT_README.read_text()
     assert accuracy.report(runs) in accuracy.README.read_text()
+
+
+def test_each_landed_run_is_summarised_by_the_report_code_as_it_is_then(bench_module,
+                                                                         monkeypatch):
+    study = bench_module("accuracy")
+    calls = []
+    monkeypatch.setattr(study.subprocess, "run", lambda cmd, check: calls.append(cmd))
+    study.summarize_in_fresh_process()
+    (cmd,) = calls
+    assert cmd[1:] == [study.__file__, "--summary"]
