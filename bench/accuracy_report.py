@@ -61,6 +61,7 @@ def zoo_table(index: dict) -> str:
 NAMES = {"gcf": "GCF", "base": "Base, TUTR-style", "g-mae": "G-MAE, Base + MAE",
          "g-hid": "G-HID, Base + HID", "cv": "constant velocity"}
 METRICS = ("minADE", "minFDE", "MR-2", "MR-3", "CVaR-20")
+HEADLINE = ("minADE", "minFDE")  # the pair every change against Base is quoted in
 
 
 Cells = dict[tuple[str, str], dict[int, dict]]
@@ -174,7 +175,7 @@ def seeds_table(cells: Cells, runs: list[dict], data: str) -> list[str]:
         if variant in ("base", "cv"):
             row += ["", ""]
         else:
-            changes = {k: paired_changes(by_seed, base, k) for k in ("minADE", "minFDE")}
+            changes = {k: paired_changes(by_seed, base, k) for k in HEADLINE}
             paired = len(changes["minADE"])
             partial = f" ({paired} paired)" if paired < len(by_seed) else ""
             row += [mean_std(c, "+.1f") + " %" + partial for c in changes.values()]
@@ -205,52 +206,63 @@ def verdict(met: bool) -> str:
     return "**met**" if met else "**missed**"
 
 
+def reference_rows(gcf: dict[str, dict[int, dict]]) -> list[str]:
+    """GCF's five-scene average, and the scenes where it is below the reference."""
+    name, ref = REFERENCE.split(" (")[0], PUBLISHED[REFERENCE]
+    missing = [scene for scene in ETH_UCY if not gcf[scene]]
+    if missing:
+        return [f"| ETH/UCY targets | owed | no GCF run yet on {', '.join(missing)} |"]
+    goal = np.mean([ref[scene] for scene in ETH_UCY], 0)
+    ours = [tidy(np.mean([seed_mean(gcf[scene], k) for scene in ETH_UCY])) for k in HEADLINE]
+    seeds = ", ".join(f"{scene} {len(gcf[scene])}" for scene in ETH_UCY)
+    below = [scene for scene in ETH_UCY
+             if all(seed_mean(gcf[scene], k) < r for k, r in zip(HEADLINE, ref[scene]))]
+    return [f"| GCF's five-scene average at or below {name}'s {pair(*goal, '.2f')} | "
+            f"{verdict(all(o <= g for o, g in zip(ours, goal)))} | {pair(*ours)} "
+            f"(GCF seeds per scene: {seeds}) |",
+            f"| GCF below {name} (minADE and minFDE) on at least {SCENES_BELOW} of "
+            f"{len(ETH_UCY)} scenes | {verdict(len(below) >= SCENES_BELOW)} | below on "
+            f"{', '.join(below) if below else 'none'} |"]
+
+
+def ramp_row(cells: Cells) -> list[str]:
+    """GCF's gain over Base on the ramp; where it is missing, each part's alone says which fails."""
+    base = cells.get(("synth", "base"), {})
+    ramp = {k: paired_changes(cells.get(("synth", "gcf"), {}), base, k) for k in HEADLINE}
+    if not ramp["minADE"]:
+        return []
+    met = all(tidy(np.mean(ramp[k])) <= RAMP_GAIN[k] for k in HEADLINE)
+    alone = {v: paired_changes(cells.get(("synth", v), {}), base, "minFDE")
+             for v in ("g-mae", "g-hid")}
+    parts = ", ".join(f"{NAMES[v].split(',')[0]} {mean_std(c, '+.1f')} %"
+                      for v, c in alone.items() if c)
+    return [f"| GCF against Base on the ramp: {pair(*RAMP_GAIN.values(), '+.0f', ' %')} or "
+            f"better | {verdict(met)} | " + " / ".join(mean_std(ramp[k], "+.1f") + " %"
+                                                      for k in HEADLINE)
+            + f" over {len(ramp['minADE'])} paired seeds"
+            + ("" if met or not parts else f"; minFDE of each part alone against Base: {parts}")
+            + " |"]
+
+
+def eth_ucy_gain_row(gcf: dict[str, dict[int, dict]], base: dict[str, dict[int, dict]]
+                     ) -> list[str]:
+    """GCF against Base averaged over the scenes, each scene its mean over paired seeds."""
+    paired = {scene: len(set(gcf[scene]) & set(base[scene])) for scene in ETH_UCY}
+    per_scene = [[np.mean(paired_changes(gcf[scene], base[scene], k)) for k in HEADLINE]
+                 for scene in ETH_UCY if paired[scene]]
+    if not per_scene:
+        return []
+    pairs = ", ".join(f"{scene} {n}" for scene, n in paired.items() if n)
+    return [f"| GCF's gain over Base on ETH/UCY (no threshold) | measured | "
+            f"{pair(*np.mean(per_scene, 0), '+.1f', ' %')} averaged over {len(per_scene)} "
+            f"scenes, each its mean over paired seeds ({pairs}) |"]
+
+
 def targets_table(cells: Cells) -> list[str]:
     """Each target, met or missed, on every seed that has landed (a scene: its seeds' mean)."""
-    name = REFERENCE.split(" (")[0]
-    ref = PUBLISHED[REFERENCE]
-    gcf = {scene: cells.get((scene, "gcf"), {}) for scene in ETH_UCY}
-    base = {scene: cells.get((scene, "base"), {}) for scene in ETH_UCY}
-    seeds = ", ".join(f"{scene} {len(gcf[scene])}" for scene in ETH_UCY)
-    lines = ["| target | status | evidence |", "|---|---|---|"]
-    missing = [scene for scene in ETH_UCY if not gcf[scene]]
-    goal = np.mean([ref[scene] for scene in ETH_UCY], 0)
-    if missing:
-        lines.append(f"| ETH/UCY targets | owed | no GCF run yet on {', '.join(missing)} |")
-    else:
-        ours = [tidy(np.mean([seed_mean(gcf[scene], k) for scene in ETH_UCY]))
-                for k in ("minADE", "minFDE")]
-        lines.append(f"| GCF's five-scene average at or below {name}'s {pair(*goal, '.2f')} | "
-                     f"{verdict(ours[0] <= goal[0] and ours[1] <= goal[1])} | {pair(*ours)} "
-                     f"(GCF seeds per scene: {seeds}) |")
-        below = [scene for scene in ETH_UCY if seed_mean(gcf[scene], "minADE") < ref[scene][0]
-                 and seed_mean(gcf[scene], "minFDE") < ref[scene][1]]
-        lines.append(f"| GCF below {name} (minADE and minFDE) on at least {SCENES_BELOW} of "
-                     f"{len(ETH_UCY)} scenes | {verdict(len(below) >= SCENES_BELOW)} | below on "
-                     f"{', '.join(below) if below else 'none'} |")
-    ramp = {k: paired_changes(cells.get(("synth", "gcf"), {}), cells.get(("synth", "base"), {}), k)
-            for k in RAMP_GAIN}
-    if ramp["minADE"]:
-        met = all(tidy(np.mean(ramp[k])) <= RAMP_GAIN[k] for k in RAMP_GAIN)
-        # where the gain is missing, each component alone against Base says which one fails
-        alone = {v: paired_changes(cells.get(("synth", v), {}), cells.get(("synth", "base"), {}),
-                                   "minFDE") for v in ("g-mae", "g-hid")}
-        alone = [f"{NAMES[v].split(',')[0]} {mean_std(c, '+.1f')} %" for v, c in alone.items() if c]
-        lines.append(f"| GCF against Base on the ramp: {pair(*RAMP_GAIN.values(), '+.0f', ' %')} "
-                     f"or better | {verdict(met)} | "
-                     + " / ".join(mean_std(ramp[k], "+.1f") + " %" for k in RAMP_GAIN)
-                     + f" over {len(ramp['minADE'])} paired seeds"
-                     + ("" if met or not alone else
-                        "; minFDE of each part alone against Base: " + ", ".join(alone)) + " |")
-    paired = {scene: len(set(gcf[scene]) & set(base[scene])) for scene in ETH_UCY}
-    per_scene = {scene: [np.mean(paired_changes(gcf[scene], base[scene], k)) for k in RAMP_GAIN]
-                 for scene in ETH_UCY if paired[scene]}
-    if per_scene:
-        pairs = ", ".join(f"{scene} {paired[scene]}" for scene in per_scene)
-        lines.append(f"| GCF's gain over Base on ETH/UCY (no threshold) | measured | "
-                     f"{pair(*np.mean(list(per_scene.values()), 0), '+.1f', ' %')} averaged over "
-                     f"{len(per_scene)} scenes, each its mean over paired seeds ({pairs}) |")
-    return lines
+    gcf, base = ({scene: cells.get((scene, v), {}) for scene in ETH_UCY} for v in ("gcf", "base"))
+    return (["| target | status | evidence |", "|---|---|---|"] + reference_rows(gcf)
+            + ramp_row(cells) + eth_ucy_gain_row(gcf, base))
 
 
 def targets(runs: list[dict]) -> str:
