@@ -276,16 +276,19 @@ LATE_EPOCHS = 5
 
 
 def convergence_table(runs: list[dict]) -> list[str]:
-    """Per run: why it stopped, its best epoch, and what validation gained in the last epochs."""
+    """Per run: why it stopped, its best epoch, what validation gained in the last epochs, and
+    what it gained in the second half of its budget (the decay's small steps; a run stopped on a
+    plateau before half way gained nothing there by construction)."""
     lines = [f"| run | stopped | best epoch | validation minFDE | gain in the last {LATE_EPOCHS} "
-             "epochs |", "|---|---|---|---|---|"]
+             "epochs | gain after half the budget |", "|---|---|---|---|---|---|"]
     for r in sorted(runs, key=lambda r: (r["data"], SHOWN.index(r["variant"]), r["seed"])):
         budget = r["config"]["train"]["epochs"]
         fde = [c["minFDE"] for c in r["val_curve"]]
-        best, before = min(fde), min(fde[:-LATE_EPOCHS] or fde)
+        best, before, half = min(fde), min(fde[:-LATE_EPOCHS] or fde), min(fde[:budget // 2])
         stopped = "budget" if len(fde) >= budget else f"plateau at {len(fde)}"
         lines.append(f"| {r['data']}-{r['variant']}-s{r['seed']} | {stopped} of {budget} | "
-                     f"{r['best_epoch']} | {best:.3f} | {(before - best) / before * 100:.2f} % |")
+                     f"{r['best_epoch']} | {best:.3f} | {(before - best) / before * 100:.2f} % | "
+                     f"{(half - best) / half * 100:.2f} % |")
     return lines
 
 
@@ -305,8 +308,9 @@ def report(runs: list[dict]) -> str:
         where = "Synthetic ramp, test seed 201" if data == "synth" else f"{data.upper()}, test"
         parts += ["", (f"{where} (mean ± std over training seeds; the change against Base is "
                        "paired by seed):"), "", *seeds_table(cells, runs, data)]
-    parts += ["", ("Convergence (every run; the gain is the best validation minFDE's drop below the "
-                   f"best before the last {LATE_EPOCHS} epochs):"), "", *convergence_table(runs)]
+    parts += ["", ("Convergence (every run; each gain is the best validation minFDE's drop below "
+                   f"the best before the last {LATE_EPOCHS} epochs, and below the best of the "
+                   "budget's first half):"), "", *convergence_table(runs)]
     return "\n".join(parts) + "\n"
 
 

@@ -122,8 +122,9 @@ def test_convergence_says_why_each_run_stopped_and_what_its_last_epochs_gained(a
     flat = fake_run("zara1", "base", 0, 0.2, 0.4, (1.0, 0.8, *[0.85] * 6), budget=40)
     lines = accuracy.report([flat, late]).splitlines()
     rows = lines[lines.index(next(line for line in lines if line.startswith("| run |"))) + 2:]
-    assert rows[:2] == ["| zara1-gcf-s0 | budget of 7 | 7 | 0.900 | 10.00 % |",
-                        "| zara1-base-s0 | plateau at 8 of 40 | 2 | 0.800 | 0.00 % |"]
+    # the late run's first half (3 of 7 epochs) reached 1.0; the flat run stopped before half way
+    assert rows[:2] == ["| zara1-gcf-s0 | budget of 7 | 7 | 0.900 | 10.00 % | 10.00 % |",
+                        "| zara1-base-s0 | plateau at 8 of 40 | 2 | 0.800 | 0.00 % | 0.00 % |"]
 
 
 def test_summary_replaces_only_the_generated_block(accuracy, tmp_path, monkeypatch):
