@@ -51,6 +51,9 @@ def test_early_stopping_counts_epochs_after_the_best():
     assert state.stalled(6, patience=2)  # epochs 4 and 5 brought nothing better
     assert not state.stalled(100, patience=0)
     assert not RunState(core=None, optimizer=None).stalled(10, patience=1)  # nothing trained
+    # a plateau before min_epochs is not read: the run goes on until 8 epochs have run
+    assert not state.stalled(7, patience=2, min_epochs=8)
+    assert state.stalled(8, patience=2, min_epochs=8)
 
 
 def test_smoothing_keeps_lines_and_length():
@@ -90,6 +93,7 @@ def test_normal_augmentation_has_the_configured_spread():
     ("train.mode_smoothing=4", "train.mode_smoothing=4 is out of range"),
     ("train.mode_segments=[0.5, 1.0]", "train.mode_segments=[0.5, 1.0] is out of range"),
     ("train.patience=-1", "train.patience=-1 is out of range"),
+    ("train.min_epochs=-1", "train.min_epochs=-1 is out of range"),
     ("train.lr_gamma=0", "train.lr_gamma=0 is out of range"),
     ("train.warmup_epochs=-1.0", "train.warmup_epochs=-1.0 is out of range"),
     ("train.micro_batch=-8", "train.micro_batch=-8 is out of range"),
@@ -123,7 +127,8 @@ def test_native_bf16_is_read_from_the_cpu_flags(tmp_path):
 
 def test_schedule_and_early_stopping(tmp_path):
     """The logged rate follows the cosine schedule; a learning rate too small to move any weight
-    never improves on epoch 1, so patience 1 stops the run after epoch 2 of 5."""
+    never improves on epoch 1, so patience 1 stops the run after epoch 2 of 5 (or after epoch 3,
+    the first that min_epochs 3 lets it judge)."""
     overrides = ["train.epochs=5", "train.lr=1e-12", "train.lr_schedule=cosine",
                  "train.patience=1", "model.mae_attention=dot",
                  "model.hid_context_norm=layernorm", "train.mode_smoothing=3",
@@ -134,6 +139,10 @@ def test_schedule_and_early_stopping(tmp_path):
     assert [r["epoch"] for r in records] == [1, 2] and [r["best"] for r in records] == [True, False]
     # the last step of epoch 2 lies between the schedule's values at epochs 1 and 2
     assert learning_rate(config.train, 2.0) < records[1]["lr"] < learning_rate(config.train, 1.0)
+    # with min_epochs 3 the same plateau is read only after epoch 3
+    train(load_config(CONFIGS / "smoke.toml", overrides + ["train.min_epochs=3"]),
+          tmp_path / "min3", show_progress=False)
+    assert len((tmp_path / "min3" / "metrics.jsonl").read_text().splitlines()) == 3
 
 
 def test_micro_batches_cover_the_batch_once():

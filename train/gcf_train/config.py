@@ -115,6 +115,9 @@ class TrainConfig:
     lr_gamma: float = 0.5
     # Stop after this many epochs without a better validation minFDE (0: run every epoch).
     patience: int = 0
+    # Early stopping never ends a run before this many epochs, so that under a decaying schedule
+    # a plateau is judged only once the small steps have come (0: from the first epoch).
+    min_epochs: int = 0
     # Scale augmentation (section 3.1.3): "uniform" on 1 +- scale_aug, or "normal" N(1, scale_aug^2).
     scale_aug: float = 0.05
     scale_aug_dist: str = "uniform"
@@ -139,7 +142,8 @@ class TrainConfig:
                   "lr": self.lr > 0, "warmup_epochs": self.warmup_epochs >= 0,
                   "lr_min_ratio": 0 <= self.lr_min_ratio <= 1,
                   "lr_step_epochs": self.lr_step_epochs >= 1, "lr_gamma": 0 < self.lr_gamma <= 1,
-                  "patience": self.patience >= 0, "scale_aug": 0 <= self.scale_aug < 1,
+                  "patience": self.patience >= 0, "min_epochs": self.min_epochs >= 0,
+                  "scale_aug": 0 <= self.scale_aug < 1,
                   "threads": self.threads >= 1,
                   # an even window has no centre, so it would shift the smoothed path in time
                   "mode_smoothing": self.mode_smoothing >= 1 and self.mode_smoothing % 2 == 1,

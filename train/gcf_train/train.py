@@ -107,10 +107,11 @@ class RunState:
     best_epoch: int = -1
     best_metrics: dict[str, float] | None = None
 
-    def stalled(self, epoch: int, patience: int) -> bool:
+    def stalled(self, epoch: int, patience: int, min_epochs: int = 0) -> bool:
         """Early stopping before ``epoch`` (0-based): the ``patience`` epochs after the best one
-        brought nothing better (never with patience 0)."""
-        return patience > 0 and self.best_epoch >= 0 and epoch - 1 - self.best_epoch >= patience
+        brought nothing better (never with patience 0, nor before ``min_epochs`` have run)."""
+        return (patience > 0 and epoch >= min_epochs and self.best_epoch >= 0
+                and epoch - 1 - self.best_epoch >= patience)
 
 
 # What a warm start must share with its checkpoint: the fields that shape the weights or change
@@ -268,7 +269,7 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
         task = progress.add_task("train", total=n_train * (epochs - state.start_epoch),
                                  status="")
         for epoch in range(state.start_epoch, epochs):
-            if state.stalled(epoch, patience):
+            if state.stalled(epoch, patience, config.train.min_epochs):
                 if world.is_main:
                     progress.console.print(f"early stop after epoch {epoch}: no better "
                                            f"validation minFDE since epoch "
