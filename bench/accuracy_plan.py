@@ -80,7 +80,7 @@ def run(job: Job, threads: int) -> dict:
     """Train (resuming) and evaluate one job; its record, as `accuracy_results` stores it."""
     run_dir = ROOT / RUNS / job.name
     train, evaluate = commands(job, threads)
-    print(f"start {job.name}: {' '.join(train)}", flush=True)
+    runner.say(f"start {job.name}: {' '.join(train)}")
     wall = runner.run_logged([train], run_dir / "train.log")
     runner.run_logged([evaluate], run_dir / "train.log")
     log = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]

@@ -75,7 +75,7 @@ def command(run: FormRun) -> list[str]:
 def run_one(run: FormRun) -> str:
     cmd = command(run)
     run_dir = ROOT / RUNS / run.name
-    print(f"start {run.name}: {' '.join(cmd)}", flush=True)
+    runner.say(f"start {run.name}: {' '.join(cmd)}")
     wall = runner.run_logged([cmd], run_dir / "train.log")
     curve = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     best = min(curve, key=lambda r: r["val_minFDE"])

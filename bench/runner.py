@@ -13,6 +13,13 @@ ROOT = Path(__file__).resolve().parents[1]
 Job = TypeVar("Job")
 
 
+def say(line: str) -> None:
+    """Print one line from a worker thread: in one write, so two workers' lines never interleave
+    (print writes the text and its newline separately)."""
+    sys.stdout.write(line + "\n")
+    sys.stdout.flush()
+
+
 def run_logged(commands: Iterable[list[str]], log_path: Path) -> float:
     """Run each command in turn from ROOT, all appending to one log (parallel runs must not
     interleave); raises CalledProcessError on the first failure. Returns the wall seconds."""

@@ -218,3 +218,19 @@ def test_each_landed_run_is_summarised_by_the_report_code_as_it_is_then(bench_mo
     study.summarize_in_fresh_process()
     (cmd,) = calls
     assert cmd[1:] == [study.__file__, "--summary"]
+
+
+def test_a_worker_line_is_one_write_so_parallel_runs_never_interleave(bench_module, monkeypatch):
+    runner = bench_module("runner")
+    writes = []
+
+    class Recorder:
+        def write(self, text: str) -> None:
+            writes.append(text)
+
+        def flush(self) -> None:
+            pass
+
+    monkeypatch.setattr(runner.sys, "stdout", Recorder())
+    runner.say("start zara1-gcf-s1: python -m gcf_train train")
+    assert writes == ["start zara1-gcf-s1: python -m gcf_train train\n"]
