@@ -1,5 +1,6 @@
 """Structure: no import cycle inside the packages (lazy imports included); committed results
-name no machine's paths; reading results never rewrites them."""
+name no machine's paths; reading results never rewrites them; bench/README.md indexes every
+bench script."""
 from __future__ import annotations
 
 import ast
@@ -135,3 +136,11 @@ def test_reading_accuracy_results_never_rewrites_them(tmp_path, monkeypatch):
     (tmp_path / "synth-gcf-s0.json").write_text(text)
     assert results.load_runs() == [old]
     assert (tmp_path / "synth-gcf-s0.json").read_text() == text
+
+
+def test_bench_readme_names_every_bench_script():
+    """A newcomer finds each benchmark in bench/README.md's index (or its helpers' line)."""
+    index = (ROOT / "bench" / "README.md").read_text().split("## Latency", 1)[0]
+    scripts = sorted(p.name for p in (ROOT / "bench").glob("*.py"))
+    assert [name for name in scripts if f"`{name}`" not in index
+            and f"`bench/{name}`" not in index] == []
