@@ -10,6 +10,8 @@ import json
 import shutil
 from pathlib import Path
 
+from runner import write_record
+
 RESULTS = Path(__file__).resolve().parent / "results"
 PER_RUN = RESULTS / "accuracy"
 
@@ -23,10 +25,7 @@ def is_finished(name: str) -> bool:
 
 
 def write_run(name: str, record: dict) -> Path:
-    PER_RUN.mkdir(parents=True, exist_ok=True)
-    path = record_path(name)
-    path.write_text(json.dumps(record, indent=1) + "\n")
-    return path
+    return write_record(record_path(name), record)
 
 
 def load_runs() -> list[dict]:
@@ -40,9 +39,7 @@ def summary_stem(day: dt.date | None = None) -> Path:
 
 
 def write_summary(runs: list[dict], stem: Path) -> Path:
-    out = stem.with_suffix(".json")
-    out.write_text(json.dumps({"runs": runs}, indent=1) + "\n")
-    return out
+    return write_record(stem.with_suffix(".json"), {"runs": runs})
 
 
 ZOO = RESULTS.parents[1] / "models" / "zoo"
@@ -69,6 +66,4 @@ def publish_zoo(run_dir_of, names: list[str]) -> tuple[Path, dict]:
                          "test": record["test"][record["variant"]], "cv": record["test"]["cv"],
                          "command": record["command"]}
     index = {"models": entries, "missing": missing}
-    out = ZOO / "zoo.json"
-    out.write_text(json.dumps(index, indent=1) + "\n")
-    return out, index
+    return write_record(ZOO / "zoo.json", index), index

@@ -163,7 +163,7 @@ def run_arm(job: tuple[str, str]) -> str:
               "epochs": epochs, "wall_s": wall, "test": test}
     if ARMS[arm].uses_pretrained:
         record["pretrained_sha256"] = pretrained_sha256(small)
-    record_path(name, arm).write_text(json.dumps(record, indent=1) + "\n")
+    runner.write_record(record_path(name, arm), record)
     return f"done {name}-{arm}"
 
 

@@ -86,7 +86,7 @@ def run_one(run: FormRun) -> str:
               "samples_per_s": sorted(r["samples_per_s"] for r in curve)[len(curve) // 2],
               "wall_s": wall,
               "val_curve": [[r["epoch"], r["val_minADE"], r["val_minFDE"]] for r in curve]}
-    (RESULTS / f"{run.name}.json").write_text(json.dumps(record, indent=1) + "\n")
+    runner.write_record(RESULTS / f"{run.name}.json", record)
     return f"done {run.name}: val minFDE {record['val_minFDE']:.4f}"
 
 

@@ -2,6 +2,8 @@
 names no machine's paths, with "python" meaning the interpreter that runs the study."""
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import sys
 import time
@@ -18,6 +20,16 @@ def say(line: str) -> None:
     (print writes the text and its newline separately)."""
     sys.stdout.write(line + "\n")
     sys.stdout.flush()
+
+
+def write_record(path: Path, record: object) -> Path:
+    """A study's JSON record, renamed into place whole: a record's existence marks its run
+    finished, so a session cut off mid-write must leave no record rather than half of one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    temp.write_text(json.dumps(record, indent=1) + "\n")
+    os.replace(temp, path)
+    return path
 
 
 def run_logged(commands: Iterable[list[str]], log_path: Path) -> float:

@@ -1,10 +1,9 @@
 """Structure: no import cycle inside the packages (lazy imports included); committed results
-name no machine's paths; reading results never rewrites them; bench/README.md indexes every
-bench script."""
+name no machine's paths; reading results never rewrites them, and writing one leaves it whole
+or not at all; bench/README.md indexes every bench script."""
 from __future__ import annotations
 
 import ast
-import importlib.util
 import json
 import re
 import subprocess
@@ -125,11 +124,8 @@ def test_committed_results_and_models_hold_no_absolute_path():
     assert not ABSOLUTE_PATH.search(b'"command": "python -m gcf_train --config configs/x.toml"')
 
 
-def test_reading_accuracy_results_never_rewrites_them(tmp_path, monkeypatch):
-    path = ROOT / "bench" / "accuracy_results.py"
-    spec = importlib.util.spec_from_file_location("accuracy_results", path)
-    results = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(results)
+def test_reading_accuracy_results_never_rewrites_them(tmp_path, monkeypatch, bench_module):
+    results = bench_module("accuracy_results")
     monkeypatch.setattr(results, "PER_RUN", tmp_path)
     old = {"data": "synth", "variant": "gcf", "seed": 0, "samples_per_s": 10.0}  # an old record
     text = json.dumps(old) + "\n"
@@ -144,3 +140,22 @@ def test_bench_readme_names_every_bench_script():
     scripts = sorted(p.name for p in (ROOT / "bench").glob("*.py"))
     assert [name for name in scripts if f"`{name}`" not in index
             and f"`bench/{name}`" not in index] == []
+
+
+def test_a_study_record_cut_off_mid_write_leaves_no_record(tmp_path, monkeypatch, bench_module):
+    """A record's existence marks its run finished, so half of one must never be left."""
+    runner = bench_module("runner")
+    path = tmp_path / "records" / "zara1-gcf-s0.json"
+    assert json.loads(runner.write_record(path, {"seed": 0}).read_text()) == {"seed": 0}
+    real_write = Path.write_text
+
+    def cut_off(self: Path, text: str, *args, **kwargs):
+        real_write(self, text[: len(text) // 2])
+        raise KeyboardInterrupt  # the session ends here
+
+    monkeypatch.setattr(Path, "write_text", cut_off)
+    with pytest.raises(KeyboardInterrupt):
+        runner.write_record(path, {"seed": 1})
+    monkeypatch.undo()
+    assert json.loads(path.read_text()) == {"seed": 0}  # the whole earlier record, untouched
+    assert [p.name for p in path.parent.glob("*.json")] == ["zara1-gcf-s0.json"]
