@@ -50,7 +50,10 @@ def test_resume_to_more_epochs_matches_an_uninterrupted_run(tmp_path):
         return [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
 
     straight = run(tmp_path / "straight", 2)
-    run(tmp_path / "split", 1)
+    first = run(tmp_path / "split", 1)
+    # cut off after logging epoch 2 but before saving its last.pt, mid-way through a third line
+    with open(tmp_path / "split" / "metrics.jsonl", "a") as log:
+        log.write(json.dumps({**first[0], "epoch": 2}) + '\n{"epoch": 3, "tra')
     resumed = run(tmp_path / "split", 2, "--resume")
     assert [r["epoch"] for r in resumed] == [1, 2]
     assert resumed[1]["val_minFDE"] == pytest.approx(straight[1]["val_minFDE"], rel=1e-6)

@@ -139,6 +139,21 @@ def warm_start(config: RunConfig, init: Path, device: torch.device) -> GContextF
     return model.to(device)
 
 
+def _keep_logged_epochs(log: Path, epochs_done: int) -> None:
+    """On resume, keep the epoch records that last.pt holds: a run cut off after logging an epoch
+    but before saving last.pt trains that epoch again, and must not log it twice (nor keep a
+    record cut off mid-line)."""
+    kept = []
+    for line in log.read_text().splitlines() if log.is_file() else []:
+        try:
+            if json.loads(line)["epoch"] > epochs_done:
+                break
+        except json.JSONDecodeError:  # only the last line can be cut off
+            break
+        kept.append(line + "\n")
+    log.write_text("".join(kept))
+
+
 def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
            train_scenes: Scenes, world: dist.World, device: torch.device) -> RunState:
     """The state of OUT/last.pt (``resume``), or a new run: fresh optimizer, and either the
@@ -156,6 +171,8 @@ def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
         core = saved.model.to(device)
         optimizer = torch.optim.Adam(core.parameters(), lr=config.train.lr)
         optimizer.load_state_dict(saved.raw["optimizer"])
+        if world.is_main:
+            _keep_logged_epochs(out_dir / "metrics.jsonl", saved.epoch + 1)
         return RunState(core, optimizer, saved.epoch + 1, saved.raw["best_val_minFDE"],
                         saved.raw.get("best_epoch", saved.epoch), saved.raw["best_val_metrics"])
     if init is not None:  # every rank reads the same file: nothing to broadcast
