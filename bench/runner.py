@@ -3,13 +3,14 @@ names no machine's paths, with "python" meaning the interpreter that runs the st
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable, Iterable, TypeVar
+
+from gcf_rt.output import AtomicFile
 
 ROOT = Path(__file__).resolve().parents[1]
 Job = TypeVar("Job")
@@ -23,12 +24,17 @@ def say(line: str) -> None:
 
 
 def write_record(path: Path, record: object) -> Path:
-    """A study's JSON record, renamed into place whole: a record's existence marks its run
-    finished, so a session cut off mid-write must leave no record rather than half of one."""
+    """A study's JSON record, renamed into place whole (the runtime's AtomicFile): a record's
+    existence marks its run finished, so a write cut off must leave no record, not half of one."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    temp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    temp.write_text(json.dumps(record, indent=1) + "\n")
-    os.replace(temp, path)
+    target, whole = AtomicFile(path), False
+    try:
+        stream = target.open()
+        json.dump(record, stream, indent=1)
+        stream.write("\n")
+        whole = True
+    finally:
+        target.close(commit=whole)
     return path
 
 

@@ -142,20 +142,15 @@ def test_bench_readme_names_every_bench_script():
             and f"`bench/{name}`" not in index] == []
 
 
-def test_a_study_record_cut_off_mid_write_leaves_no_record(tmp_path, monkeypatch, bench_module):
+def test_a_study_record_cut_off_mid_write_leaves_no_record(tmp_path, bench_module):
     """A record's existence marks its run finished, so half of one must never be left."""
     runner = bench_module("runner")
     path = tmp_path / "records" / "zara1-gcf-s0.json"
     assert json.loads(runner.write_record(path, {"seed": 0}).read_text()) == {"seed": 0}
-    real_write = Path.write_text
 
-    def cut_off(self: Path, text: str, *args, **kwargs):
-        real_write(self, text[: len(text) // 2])
-        raise KeyboardInterrupt  # the session ends here
-
-    monkeypatch.setattr(Path, "write_text", cut_off)
-    with pytest.raises(KeyboardInterrupt):
-        runner.write_record(path, {"seed": 1})
-    monkeypatch.undo()
+    # json.dump streams: the seed and the curve are written before the last value fails
+    with pytest.raises(TypeError):
+        runner.write_record(path, {"seed": 1, "val_curve": [0.5] * 100, "test": object()})
     assert json.loads(path.read_text()) == {"seed": 0}  # the whole earlier record, untouched
     assert [p.name for p in path.parent.glob("*.json")] == ["zara1-gcf-s0.json"]
+    assert [p.name for p in path.parent.iterdir()] == ["zara1-gcf-s0.json"]  # no temp left
