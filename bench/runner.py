@@ -27,14 +27,9 @@ def write_record(path: Path, record: object) -> Path:
     """A study's JSON record, renamed into place whole (the runtime's AtomicFile): a record's
     existence marks its run finished, so a write cut off must leave no record, not half of one."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    target, whole = AtomicFile(path), False
-    try:
-        stream = target.open()
+    with AtomicFile(path) as stream:
         json.dump(record, stream, indent=1)
         stream.write("\n")
-        whole = True
-    finally:
-        target.close(commit=whole)
     return path
 
 

@@ -18,6 +18,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 
 from gcf_rt.errors import GcfError
 from gcf_rt.normalize import TargetFrame
+from gcf_rt.output import AtomicFile
 from gcf_rt.scene import Scenes, normalize
 from gcf_train import distributed as dist
 from gcf_train.checkpoint import load_checkpoint, save_checkpoint
@@ -151,7 +152,8 @@ def _keep_logged_epochs(log: Path, epochs_done: int) -> None:
         except json.JSONDecodeError:  # only the last line can be cut off
             break
         kept.append(line + "\n")
-    log.write_text("".join(kept))
+    with AtomicFile(log) as stream:  # a rewrite cut off must not lose the run's log
+        stream.writelines(kept)
 
 
 def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,

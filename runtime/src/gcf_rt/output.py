@@ -145,6 +145,12 @@ class AtomicFile:
             raise GcfError(f"cannot write: {err.strerror}", path=str(self.path)) from None
         return self._stream
 
+    def __enter__(self) -> IO[str]:
+        return self.open()
+
+    def __exit__(self, kind, error, trace) -> None:
+        self.close(commit=kind is None)  # an exception part way leaves the old file as it was
+
     def close(self, commit: bool) -> None:
         try:
             if self._stream is not None:
