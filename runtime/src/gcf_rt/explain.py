@@ -22,6 +22,7 @@ import numpy as np
 from gcf_rt.contract import (ATTENTION_AXES, ATTENTION_PREFIX, CROSS_ENHANCED, CROSS_STANDARD,
                              DECODER, ENCODER, GATE, ModelMetadata)
 from gcf_rt.errors import GcfError
+from gcf_rt.output import AtomicFile
 from gcf_rt.results import Prediction
 from gcf_rt.scene import Scenes, build_scenes
 from gcf_rt.spec import SceneSpec
@@ -233,7 +234,7 @@ def explanation_document(explanation: Explanation, row: int,
 def write_explanation_json(explanation: Explanation, row: int, path: str | Path,
                            time_unit: float = 1.0) -> None:
     try:
-        with Path(path).open("w", encoding="utf-8") as stream:
+        with AtomicFile(Path(path)) as stream:  # a write cut off leaves no half document
             json.dump(explanation_document(explanation, row, time_unit), stream, indent=1)
             stream.write("\n")
     except OSError as err:
