@@ -72,8 +72,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--summary", action="store_true", help="only merge finished runs")
     parser.add_argument("--only", nargs="*", help="data names to run (default: all)")
-    parser.add_argument("--runs", nargs="*", help="run names to run, e.g. synth-gcf-s2 "
-                        "(default: all)")
+    parser.add_argument("--runs", nargs="*", help="run names to run, e.g. synth-gcf-s2; "
+                        "they run in the plan's order, not the order given (default: all)")
     parser.add_argument("--zoo", action="store_true", help="only the leave-one-scene-out GCF "
                         "models of seed 0, then publish their checkpoints to models/zoo/")
     parser.add_argument("--workers", type=int, default=1, help="runs trained at the same time")
