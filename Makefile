@@ -18,7 +18,8 @@ install: $(STAMP)
 demo: install
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" bash scripts/demo.sh
 
-test: test-python test-cpp
+# The C++ build first: the Python suite then also checks exports in the built C++ runtime.
+test: test-cpp test-python
 
 test-python: install
 	$(VENV)/bin/pytest
@@ -34,7 +35,7 @@ model-pedestrian: install
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" bash scripts/ship_model.sh pedestrian
 
 bench: install
-	$(PY) bench/latency.py
+	$(PY) -m bench.latency
 
 accuracy: install
-	$(PY) bench/accuracy.py --workers 2
+	$(PY) -m studies.accuracy --workers 2

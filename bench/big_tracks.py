@@ -2,7 +2,7 @@
 
 Pedestrians walk straight with a little noise, logged at ``--rate`` Hz in time order (as a
 tracker writes), ``--agents`` at a time, each for 20-60 s. Seeded: the same arguments give the
-same bytes. Example: ``python bench/big_tracks.py --mb 200 --out /tmp/big.csv``.
+same bytes. Example: ``python -m bench.big_tracks --mb 200 --out /tmp/big.csv``.
 """
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ Run as a subprocess by bench/latency.py with OPENBLAS_CORETYPE and OPENBLAS_L2_S
 its environment (they pin older kernels and slow a current numpy); it reports the BLAS kernel it
 actually ran with (threadpoolctl), so the figure can be trusted.
 
-    python bench/gemm_rate.py 6400x128x128 6400x128x256 --threads 2
+    python -m bench.gemm_rate 6400x128x128 6400x128x256 --threads 2
 """
 from __future__ import annotations
 

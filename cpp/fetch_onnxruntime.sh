@@ -3,9 +3,11 @@
 #
 # Headers: Debian trixie's libonnxruntime-dev, downloaded with a private apt configuration (own
 # sources list, state and cache) and unpacked with `dpkg -x`; nothing is installed on the system.
-# Library: the libonnxruntime.so.1.x shipped inside the onnxruntime Python wheel of $PYTHON. Older
-# headers work with a newer library because the C API is versioned (see ORT_API_VERSION checks).
-# Idempotent: re-running with the same inputs does nothing.
+# Library: a COPY of the libonnxruntime.so.1.x shipped inside the onnxruntime Python wheel of
+# $PYTHON, so that the binaries built against it (RUNPATH third_party/onnxruntime/lib) survive a
+# `pip install -U` or a deleted venv. Older headers work with a newer library because the C API is
+# versioned (see ORT_API_VERSION checks). Idempotent: re-running with the same wheel does nothing;
+# another wheel version (or different bytes) replaces the copy.
 set -euo pipefail
 
 PYTHON=${PYTHON:-python3}
@@ -54,21 +56,31 @@ fetch_headers() {
     basename "$deb" > "$DEST/include/SOURCE"
 }
 
-link_library() {
-    local capi lib
+copy_library() {
+    local capi lib name
     capi="$("$PYTHON" -c 'import onnxruntime, os; print(os.path.dirname(onnxruntime.__file__))')/capi"
     lib=$(ls "$capi"/libonnxruntime.so.1.* 2>/dev/null | head -n1 || true)
     [[ -n "$lib" ]] || { echo "error: no libonnxruntime.so.1.* in $capi (pip install onnxruntime for $PYTHON)" >&2; exit 1; }
+    name=$(basename "$lib")
     mkdir -p "$DEST/lib"
-    find "$DEST/lib" -maxdepth 1 -name 'libonnxruntime.so*' -type l -delete  # a previous wheel's
-    # Link, not copy: the wheel is the single source of the library; the soname link is what the
-    # dynamic loader asks for, the plain .so link is what the linker asks for.
-    ln -sfn "$lib" "$DEST/lib/$(basename "$lib")"
-    ln -sfn "$(basename "$lib")" "$DEST/lib/libonnxruntime.so.1"
-    ln -sfn "$(basename "$lib")" "$DEST/lib/libonnxruntime.so"
-    log "library $lib -> $DEST/lib"
+    if [[ -f "$DEST/lib/$name" && ! -L "$DEST/lib/$name" ]] && cmp -s "$lib" "$DEST/lib/$name" \
+        && [[ "$(readlink "$DEST/lib/libonnxruntime.so.1")" == "$name" ]] \
+        && [[ "$(readlink "$DEST/lib/libonnxruntime.so")" == "$name" ]]; then
+        log "library $name already in $DEST/lib"
+        return
+    fi
+    # Another wheel's copy, or the links into a wheel that older versions of this script made.
+    find "$DEST/lib" -maxdepth 1 -name 'libonnxruntime.so*' -delete
+    # Copy next to the destination, then rename: a half-written file never carries the name.
+    cp "$lib" "$DEST/lib/.$name.tmp"
+    mv -f "$DEST/lib/.$name.tmp" "$DEST/lib/$name"
+    # The soname link is what the dynamic loader asks for, the plain .so link what the linker
+    # asks for; both point at the copy, inside third_party.
+    ln -sfn "$name" "$DEST/lib/libonnxruntime.so.1"
+    ln -sfn "$name" "$DEST/lib/libonnxruntime.so"
+    log "library $lib copied to $DEST/lib"
 }
 
 fetch_headers
-link_library
+copy_library
 echo "onnxruntime ready: $DEST (headers $(cat "$DEST/include/SOURCE"), library $(basename "$(readlink "$DEST/lib/libonnxruntime.so.1")"))"

@@ -21,7 +21,7 @@ from gcf_rt.session import read_metadata
 from gcf_train.calibration import (fit_temperature, nll, scores_from_probabilities,
                                    tempered_probabilities)
 from gcf_train.checkpoint import load_checkpoint
-from gcf_train.cli import app
+from gcf_cli import app
 from gcf_train.data.sources import load_split
 from gcf_train.inference import predict_normalized
 from gcf_train.metrics import ClosestModeNLL, TopModeECE

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from gcf_train.cli import app
+from gcf_cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
@@ -15,7 +15,7 @@ runner = CliRunner()
 
 def test_train_resume_and_eval_json(tmp_path, smoke_run):
     out = tmp_path / "run"
-    args = ["train", "--config", str(ROOT / "configs" / "smoke.toml"), "--out", str(out),
+    args = ["train", "--config", "smoke", "--out", str(out),
             "--no-progress"]
     first = runner.invoke(app, args)
     assert first.exit_code == 0, first.output
@@ -42,7 +42,7 @@ def test_train_resume_and_eval_json(tmp_path, smoke_run):
 
 def test_resume_to_more_epochs_matches_an_uninterrupted_run(tmp_path):
     def run(out: Path, epochs: int, *extra: str):
-        result = runner.invoke(app, ["train", "--config", str(ROOT / "configs" / "smoke.toml"),
+        result = runner.invoke(app, ["train", "--config", "smoke",
                                      "--out", str(out), "--no-progress", "--set",
                                      f"train.epochs={epochs}", "--set", "data.duration_s=40.0",
                                      *extra])
@@ -59,6 +59,46 @@ def test_resume_to_more_epochs_matches_an_uninterrupted_run(tmp_path):
     assert resumed[1]["val_minFDE"] == pytest.approx(straight[1]["val_minFDE"], rel=1e-6)
 
 
+def test_init_scores_the_pretrained_model_first_and_says_whether_tuning_beat_it(tmp_path,
+                                                                               smoke_run):
+    """The pretrained model is scored on the run's own validation split (the smoke run's own,
+    so its number is the one that run logged), and a rate that wrecks the weights cannot beat
+    it: the last line says to keep the pretrained checkpoint."""
+    out, init = tmp_path / "ft", str(smoke_run / "best.pt")
+    result = runner.invoke(app, ["train", "--config", "smoke", "--out", str(out),
+                                 "--no-progress", "--init", init, "--set", "train.lr=1.0"])
+    assert result.exit_code == 0, result.output
+    fixture = json.loads((smoke_run / "metrics.jsonl").read_text().splitlines()[0])
+    saved = json.loads((out / "pretrained.json").read_text())
+    score = saved["val"]
+    assert score["minFDE"] == pytest.approx(fixture["val_minFDE"], rel=1e-6)
+    assert (f"pretrained model on this run's validation split ({saved['val_scenes']} scenes): "
+            f"minADE {score['minADE']:.4f}  minFDE {score['minFDE']:.4f}") in result.output
+    last = result.output.strip().splitlines()[-1]
+    assert last.startswith("fine-tuning did not beat the pretrained model (validation minFDE ")
+    assert f"against {score['minFDE']:.3f}, +" in last and f"keep {init}, not " in last
+
+
+def test_the_verdict_names_the_gain_when_tuning_beats_the_pretrained_model(tmp_path):
+    from gcf_train.cli import _against_pretrained
+
+    (tmp_path / "pretrained.json").write_text(json.dumps({"val": {"minFDE": 1.21}}))
+    assert _against_pretrained(tmp_path, {"minFDE": 1.09}, "highway") == (
+        "fine-tuning beat the pretrained model: validation minFDE 1.090 against 1.210 (-9.9 %)")
+    assert _against_pretrained(tmp_path, {"minFDE": 1.21}, "highway").startswith(
+        "fine-tuning did not beat")  # a tie keeps the model one already has
+
+
+def test_init_by_registry_name_reaches_the_shape_check(tmp_path):
+    """``--init highway`` finds the shipped checkpoint; the smoke preset's model is smaller, so
+    the warm start is refused naming the field, before any training."""
+    result = runner.invoke(app, ["train", "--config", "smoke", "--out", str(tmp_path / "x"),
+                                 "--no-progress", "--init", "highway"])
+    assert result.exit_code == 2, result.output
+    assert "--init: the checkpoint has model.d_model=128, the config 32" in result.output
+    assert "gcf_synth.pt" in result.output
+
+
 def test_data_synth_writes_a_track_csv(tmp_path):
     out = tmp_path / "ramp.csv"
     result = runner.invoke(app, ["data", "synth", "--scenario", "diverge", "--seed", "3",
@@ -69,9 +109,9 @@ def test_data_synth_writes_a_track_csv(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["train", "--config", "nope.toml", "--out", "x"], "no such config file"),
-    (["train", "--config", str(ROOT / "configs" / "smoke.toml"), "--out", "x", "--set",
+    (["train", "--config", "smoke", "--out", "x", "--set",
       "train.epoch=1"], "did you mean 'epochs'"),
-    (["train", "--config", str(ROOT / "configs" / "smoke.toml"), "--out", "x", "--variant",
+    (["train", "--config", "smoke", "--out", "x", "--variant",
       "gfc"], "did you mean 'gcf'"),
     (["eval", "--ckpt", "missing.pt"], "no such checkpoint"),
     (["eval", "--ckpt", "missing.pt", "--split", "valid"], "is not train, val or test"),

@@ -6,10 +6,11 @@ from pathlib import Path
 import pytest
 
 from gcf_rt.errors import GcfError
-from gcf_rt.contract import ColumnMap
-from gcf_train.config import RunConfig, from_dict, load_config, parse_override, upgrade_saved
+from gcf_rt.tracks import ColumnMap
+from gcf_train.config import (PRESETS, RunConfig, from_dict, load_config, parse_override,
+                              upgrade_saved)
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(str(PRESETS))
 
 
 @pytest.mark.parametrize("preset", ["synth", "pedestrian", "eth", "hotel", "univ", "zara1", "zara2", "smoke"])
@@ -126,3 +127,32 @@ def test_bad_bases_are_refused(tmp_path, text, message):
     (tmp_path / "loop.toml").write_text(text)
     with pytest.raises(GcfError, match=message):
         load_config(tmp_path / "loop.toml")
+
+
+def test_the_defaults_are_the_chosen_recipe_of_the_default_data():
+    """The dataclasses hold the recipe the synth preset chose, so a config that names no recipe
+    key trains what the presets train, not an older recipe."""
+    defaults, synth = load_config(None), load_config("synth")
+    for section, keys in {"model": ("mae_attention", "hid_context_norm", "d_model", "k_modes"),
+                          "train": ("lr_schedule", "warmup_epochs", "patience", "epochs", "lr",
+                                    "scale_aug")}.items():
+        assert {k: getattr(getattr(defaults, section), k) for k in keys} == \
+            {k: getattr(getattr(synth, section), k) for k in keys}, section
+
+
+def test_a_checkpoint_saved_before_a_default_changed_is_read_as_it_was_trained():
+    saved = load_config("synth").to_dict()
+    for section, key in (("model", "mae_attention"), ("model", "hid_context_norm"),
+                         ("train", "lr_schedule"), ("train", "patience")):
+        del saved[section][key]
+    old = from_dict(upgrade_saved(saved))
+    assert (old.model.mae_attention, old.model.hid_context_norm) == ("literal", "none")
+    assert (old.train.lr_schedule, old.train.patience) == ("constant", 0)
+    assert from_dict(upgrade_saved(load_config("synth").to_dict())) == load_config("synth")
+
+
+def test_a_preset_is_found_by_name_from_any_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert load_config("synth").data.source == "synth"
+    with pytest.raises(GcfError, match="not a preset name .*synth"):
+        load_config("nonexistent")

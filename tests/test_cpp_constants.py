@@ -9,7 +9,8 @@ from dataclasses import fields
 from pathlib import Path
 
 from gcf_rt import contract, tracks
-from gcf_rt.contract import ColumnMap, ModelMetadata
+from gcf_rt.contract import ModelMetadata
+from gcf_rt.tracks import ColumnMap
 from gcf_rt.normalize import CONVENTION, CONVENTION_VERSION, STATIONARY_EPS
 from gcf_rt.predictor import DEFAULT_MAX_BATCH
 from gcf_rt.spec import SceneSpec

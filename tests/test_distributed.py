@@ -20,8 +20,8 @@ OVERRIDES = ["data.duration_s=40.0", "model.dropout=0.0", "train.batch_size=32",
 
 def gcf_train(out: Path, epochs: int, nproc: int = 1, resume: bool = False,
               extra: tuple[str, ...] = ()) -> list[dict]:
-    args = [sys.executable, "-m", "gcf_train", "train", "--config",
-            str(ROOT / "configs" / "smoke.toml"), "--out", str(out), "--no-progress",
+    args = [sys.executable, "-m", "gcf_cli", "train", "--config",
+            "smoke", "--out", str(out), "--no-progress",
             "--nproc", str(nproc), "--dist-backend", "gloo"]
     for o in OVERRIDES + [f"train.epochs={epochs}", *extra]:
         args += ["--set", o]

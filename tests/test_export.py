@@ -13,16 +13,17 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from gcf_export.export import export, validation_scenes
+from gcf_export.export import export
 from gcf_export.fuse import optimized_graph
-from gcf_rt.contract import INPUT_NAMES, KEY_PREFIX, OUTPUT_NAMES, ModelMetadata, model_feed
+from gcf_rt.contract import INPUT_NAMES, KEY_PREFIX, OUTPUT_NAMES, ModelMetadata
 from gcf_rt.errors import GcfError
 from gcf_rt.session import read_metadata
 from gcf_train.checkpoint import load_checkpoint
-from gcf_train.cli import app
+from gcf_cli import app
+from gcf_train.config import PRESETS
 
 runner = CliRunner()
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(str(PRESETS))
 
 
 @pytest.fixture(scope="module")
@@ -92,9 +93,12 @@ def test_built_in_verification_covers_the_edge_cases(exported):
 def test_int8_twin_keeps_metadata_and_reports_accuracy(exported):
     path, result = exported
     assert result.int8_path.is_file() and result.int8_path.stat().st_size < path.stat().st_size
-    assert read_metadata(str(result.int8_path)).precision == "int8"
+    assert result.int8_path.name == "model.int8.onnx"  # one twin name; the metadata says which
+    assert read_metadata(str(result.int8_path)).precision == "int8-static"  # the default
+    assert {"QuantizeLinear", "DequantizeLinear"} <= {
+        n.op_type for n in onnx.load(str(result.int8_path)).graph.node}
     acc = result.int8_accuracy
-    assert acc["scenes"] > 0 and np.isfinite(acc["int8_minFDE"])
+    assert acc.scenes > 0 and np.isfinite(acc.int8["minFDE"]) and acc.problem is None
 
 
 def test_with_attention_adds_named_maps(smoke_run, tmp_path):
@@ -115,14 +119,14 @@ def test_bad_inputs_exit_2_with_one_line(smoke_run, tmp_path):
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a checkpoint")
     raw = torch.load(smoke_run / "best.pt", weights_only=True)
-    raw["package_version"] = "0.0.1"
+    raw["package_version"] = "99.0.0"  # a newer gcf's; an older one's loads (the shipped ones)
     old = tmp_path / "old.pt"
     torch.save(raw, old)
     ckpt = str(smoke_run / "best.pt")
     cases = [
         (["--ckpt", str(tmp_path / "missing.pt")], "no such checkpoint"),
         (["--ckpt", str(corrupt)], "not a readable checkpoint"),
-        (["--ckpt", str(old)], "from gcf 0.0.1"),
+        (["--ckpt", str(old)], "from gcf 99.0.0, newer than this gcf"),
         (["--ckpt", ckpt, "--top-k", "11"], "--top-k 11 must be between 1 and the model's K=10"),
         (["--ckpt", ckpt, "--out", str(tmp_path / "no" / "dir" / "m.onnx")],
          "output folder does not exist"),
@@ -198,32 +202,7 @@ def test_fused_graph_runs_every_linear_as_one_gemm(exported, smoke_run):
     assert {"LayerNormalization", "Softmax", "FusedGemm"} <= ops  # FusedGemm: Gemm + ReLU
 
 
-def test_dynamic_int8_twin_still_quantizes_the_linears(exported):
-    _, result = exported
-    ops = Counter(n.op_type for n in onnx.load(str(result.int8_path)).graph.node)
-    assert ops["MatMulInteger"] > 0 and ops["DynamicQuantizeLinear"] > 0, ops
-
-
-def test_static_int8_is_independent_of_batch_mates(smoke_run, tmp_path):
-    ckpt = load_checkpoint(smoke_run / "best.pt")
-    result = export(ckpt, tmp_path / "model.onnx", top_k=5, quantize="int8-static")
-    assert result.int8_path.name == "model.int8.onnx"  # one twin name; the metadata says which
-    assert read_metadata(str(result.int8_path)).precision == "int8-static"
-    assert {"QuantizeLinear", "DequantizeLinear"} <= {
-        n.op_type for n in onnx.load(str(result.int8_path)).graph.node}
-    assert np.isfinite(result.int8_accuracy["int8_minFDE"])
-    val, _ = validation_scenes(ckpt, result.metadata.n_max)
-    feed = model_feed(val)
-    batch = {k: np.concatenate([v[:64]] * (1 + 64 // len(v)))[:64] for k, v in feed.items()}
-    session = ort.InferenceSession(str(result.int8_path))
-    together = session.run(None, batch)
-    for row in (0, 37):
-        alone = session.run(None, {k: v[row:row + 1] for k, v in batch.items()})
-        for a, b in zip(alone, together):
-            np.testing.assert_allclose(a[0], b[row], rtol=1e-6, atol=1e-6)
-
-
 def test_unknown_quantize_method_is_refused(smoke_run, tmp_path):
     result = run_export("--ckpt", str(smoke_run / "best.pt"), "--out", str(tmp_path / "m.onnx"),
                         "--quantize", "int4")
-    assert result.exit_code == 2 and "use one of int8, int8-static" in result.output
+    assert result.exit_code == 2 and "use one of int8, int8-dynamic, int8-static" in result.output

@@ -187,3 +187,46 @@ def test_each_switch_changes_the_computation():
         assert not torch.allclose(outs[a], outs[b])
     assert any("global_query" in n for n in names["g-mae"])
     assert any("lambda_raw" in n for n in names["g-hid"])
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_preselection_runs_the_encoder_on_the_best_m_modes_only(variant):
+    """``model.preselect = M``: the cheap scorer's top M are encoded, the outputs are among them
+    and ranked by the refined score; the encoder's maps are M wide."""
+    model = make_model(variant, preselect=7)
+    obs, nbr, mask = inputs()
+    with torch.no_grad():
+        x = model.mode_embedding(torch.cat([obs.reshape(B, 1, -1).expand(B, K, -1),
+                                            model.modes.reshape(1, K, -1).expand(B, K, -1)], -1))
+        best_m = torch.topk(model.prescorer(x).squeeze(-1), 7, dim=-1).indices
+        trajectories, probabilities, index, maps = model.predict(obs, nbr, mask, top_k=5)
+    assert trajectories.shape == (B, 5, SPEC.t_pred, 2)
+    assert all(set(index[b].tolist()) <= set(best_m[b].tolist()) for b in range(B))
+    assert bool((probabilities[:, :-1] >= probabilities[:, 1:]).all())
+    encoder_maps = [m for name, m in maps.items() if name.startswith("encoder")]
+    assert encoder_maps and all(m.shape[2] == 7 for m in encoder_maps)
+
+
+def test_preselection_always_keeps_the_mode_training_decodes_and_trains_the_scorer():
+    model = make_model("gcf", preselect=6).train()
+    obs, nbr, mask = inputs()
+    with torch.no_grad():
+        _, _, kept, _ = model.encode(obs)
+    outside = torch.tensor([next(k for k in range(K) if k not in kept[b].tolist())
+                            for b in range(B)])
+    trajectory, scores = model(obs, nbr, mask, outside)
+    _, _, kept_for_training, _ = model.encode(obs, required=outside)
+    assert all(int(outside[b]) in kept_for_training[b].tolist() for b in range(B))
+    assert scores.shape == (B, K) and trajectory.shape == (B, SPEC.t_pred, 2)
+    (scores.logsumexp(-1).sum() + trajectory.sum()).backward()
+    assert all(p.grad is not None and bool(p.grad.abs().sum() > 0)
+               for p in model.prescorer.parameters())
+
+
+def test_without_preselection_there_is_no_scorer_and_the_model_is_the_papers():
+    model = make_model("gcf")
+    assert model.prescorer is None and model.kept_modes == K
+    with pytest.raises(Exception, match="preselect=30 must be 0"):
+        from gcf_train.config import load_config
+
+        load_config(None, ["model.preselect=30", "model.k_modes=20"])

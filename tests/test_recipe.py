@@ -13,17 +13,19 @@ import torch
 from gcf_rt.errors import GcfError
 from gcf_train import distributed as dist
 from gcf_train.checkpoint import load_checkpoint
-from gcf_train.config import TrainConfig, load_config
+from gcf_train.config import PRESETS, TrainConfig, load_config
 from gcf_train.data.sources import load_split
 from gcf_train.modes import mode_bank_futures, smooth, stretched_prefix
 from gcf_train.schedule import learning_rate
-from gcf_train.train import RunState, augmentation_scales, micro_batches, train
+from gcf_train.train import (PRETRAINED_SCORE, SCENE_FIELDS, WEIGHT_FIELDS, RunState,
+                             augmentation_scales, micro_batches, patience_epochs, train)
+from gcf_train.shipped import checkpoint_path
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(str(PRESETS))
 
 
 def test_constant_schedule_with_linear_warm_up():
-    cfg = TrainConfig(lr=1e-3, warmup_epochs=2.0)
+    cfg = TrainConfig(lr=1e-3, warmup_epochs=2.0, lr_schedule="constant")
     assert learning_rate(cfg, 0.0) == pytest.approx(1e-5)  # never a zero step
     assert learning_rate(cfg, 1.0) == pytest.approx(5e-4)
     assert learning_rate(cfg, 2.0) == learning_rate(cfg, 7.3) == pytest.approx(1e-3)
@@ -40,7 +42,8 @@ def test_cosine_schedule_runs_from_lr_to_the_floor_at_the_budget():
 
 
 def test_step_schedule_halves_every_step():
-    cfg = TrainConfig(lr=1e-3, lr_schedule="step", lr_step_epochs=4, lr_gamma=0.5)
+    cfg = TrainConfig(lr=1e-3, lr_schedule="step", lr_step_epochs=4, lr_gamma=0.5,
+                      warmup_epochs=0.0)
     assert [learning_rate(cfg, e) for e in (0, 3.9, 4, 8.5)] == pytest.approx(
         [1e-3, 1e-3, 5e-4, 2.5e-4])
 
@@ -54,6 +57,30 @@ def test_early_stopping_counts_epochs_after_the_best():
     # a plateau before min_epochs is not read: the run goes on until 8 epochs have run
     assert not state.stalled(7, patience=2, min_epochs=8)
     assert state.stalled(8, patience=2, min_epochs=8)
+
+
+def steps_per_epoch(windows: int, batch_size: int = 256) -> int:
+    return len(dist.EpochSampler(windows, batch_size, 0, dist.World()))
+
+
+@pytest.mark.parametrize("preset, windows", [
+    ("synth", 13_335), ("pedestrian", 30_553),
+    ("univ", 9_874)])  # the fewest training windows of the scene presets
+def test_patience_in_steps_leaves_the_full_size_presets_as_recorded(preset, windows):
+    """Their patience in epochs already spans more than train.patience_steps, so the stops the
+    studies recorded under patience in epochs alone are the stops the presets make now."""
+    recipe = load_config(preset).train
+    assert patience_epochs(recipe, steps_per_epoch(windows)) == recipe.patience
+
+
+def test_patience_in_steps_outlasts_a_small_sets_noisy_epochs():
+    recipe = load_config("synth").train  # patience 5 epochs, at least 250 steps
+    # the issue's 1,800 training windows: 8 steps an epoch, so 5 epochs are only 40 steps
+    assert steps_per_epoch(1_800) == 8 and patience_epochs(recipe, 8) == 32
+    assert patience_epochs(TrainConfig(patience=5, patience_steps=0), 8) == 5  # epochs only
+    assert patience_epochs(TrainConfig(patience=0, patience_steps=250), 8) == 0  # never stops
+    assert patience_epochs(TrainConfig(patience=2, patience_steps=21), 10) == 3  # rounds up
+    assert TrainConfig().patience_steps == recipe.patience_steps  # the default is synth's
 
 
 def test_smoothing_keeps_lines_and_length():
@@ -94,6 +121,7 @@ def test_normal_augmentation_has_the_configured_spread():
     ("train.mode_segments=[0.5, 1.0]", "train.mode_segments=[0.5, 1.0] is out of range"),
     ("train.patience=-1", "train.patience=-1 is out of range"),
     ("train.min_epochs=-1", "train.min_epochs=-1 is out of range"),
+    ("train.patience_steps=-1", "train.patience_steps=-1 is out of range"),
     ("train.lr_gamma=0", "train.lr_gamma=0 is out of range"),
     ("train.warmup_epochs=-1.0", "train.warmup_epochs=-1.0 is out of range"),
     ("train.micro_batch=-8", "train.micro_batch=-8 is out of range"),
@@ -128,9 +156,10 @@ def test_native_bf16_is_read_from_the_cpu_flags(tmp_path):
 def test_schedule_and_early_stopping(tmp_path):
     """The logged rate follows the cosine schedule; a learning rate too small to move any weight
     never improves on epoch 1, so patience 1 stops the run after epoch 2 of 5 (or after epoch 3,
-    the first that min_epochs 3 lets it judge)."""
+    the first that min_epochs 3 lets it judge, or after epoch 4 when the patience must span more
+    steps than two epochs have)."""
     overrides = ["train.epochs=5", "train.lr=1e-12", "train.lr_schedule=cosine",
-                 "train.patience=1", "model.mae_attention=dot",
+                 "train.patience=1", "train.patience_steps=0", "model.mae_attention=dot",
                  "model.hid_context_norm=layernorm", "train.mode_smoothing=3",
                  "train.mode_segments=[0.5]"]
     config = load_config(CONFIGS / "smoke.toml", overrides)
@@ -143,6 +172,12 @@ def test_schedule_and_early_stopping(tmp_path):
     train(load_config(CONFIGS / "smoke.toml", overrides + ["train.min_epochs=3"]),
           tmp_path / "min3", show_progress=False)
     assert len((tmp_path / "min3" / "metrics.jsonl").read_text().splitlines()) == 3
+    # patience counted in steps: one step more than two epochs have stretches it to 3 epochs
+    steps = steps_per_epoch(len(load_split(config.data, config.scene, "train")),
+                            config.train.batch_size)
+    train(load_config(CONFIGS / "smoke.toml", overrides + [f"train.patience_steps={2 * steps + 1}"]),
+          tmp_path / "steps", show_progress=False)
+    assert len((tmp_path / "steps" / "metrics.jsonl").read_text().splitlines()) == 4
 
 
 def test_micro_batches_cover_the_batch_once():
@@ -189,6 +224,11 @@ def test_init_carries_weights_and_modes_but_not_the_optimizer(smoke_run, tmp_pat
     batches = len(dist.EpochSampler(n_train, config.train.batch_size, 0, dist.World()))
     assert {int(s["step"]) for s in tuned.raw["optimizer"]["state"].values()} == {batches}
     assert tuned.config.data.train_seeds == [3]  # the new run's data, not the checkpoint's
+    # scored before training as an epoch is: with weights that do not move, the same numbers
+    score = json.loads((tmp_path / PRETRAINED_SCORE).read_text())
+    (epoch,) = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert score["val"]["minFDE"] == pytest.approx(epoch["val_minFDE"], rel=1e-6)
+    assert score["init"] == str(smoke_run / "best.pt") and score["val_scenes"] > 0
 
 
 def test_init_refuses_a_checkpoint_of_another_shape(smoke_run, tmp_path):
@@ -196,3 +236,16 @@ def test_init_refuses_a_checkpoint_of_another_shape(smoke_run, tmp_path):
     with pytest.raises(GcfError, match=r"--init: the checkpoint has model.d_model=32, the "
                                        r"config 64"):
         train(config, tmp_path, init=smoke_run / "best.pt", show_progress=False)
+
+
+@pytest.mark.parametrize("preset, shipped", [("finetune-highway", "highway"),
+                                             ("finetune-pedestrian", "pedestrian")])
+def test_fine_tuning_presets_keep_the_shipped_models_shape(preset, shipped):
+    """--init refuses a config of another shape; each fine-tuning preset fits its model, at a
+    tenth of the rate and without warm-up."""
+    config, source = load_config(preset), load_checkpoint(checkpoint_path(shipped)).config
+    for section, names in (("model", WEIGHT_FIELDS), ("scene", SCENE_FIELDS)):
+        assert {n: getattr(getattr(config, section), n) for n in names} == \
+            {n: getattr(getattr(source, section), n) for n in names}
+    assert config.train.lr == source.train.lr / 10 and config.train.warmup_epochs == 0
+    assert config.data.source == "csv"

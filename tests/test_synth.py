@@ -1,4 +1,5 @@
-"""The synthetic ramp traffic: deterministic, 10 Hz, collision-free, and genuinely multimodal."""
+"""The synthetic ramp traffic: deterministic, 10 Hz, collision-free, and genuinely multimodal;
+and the tracker degradation that makes it look measured."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,7 +8,8 @@ import numpy as np
 import pytest
 
 from gcf_rt.tracks import TrackTable, read_tracks_csv, resample
-from gcf_train.data.synth import SCENARIOS, simulate, write_tracks_csv
+from gcf_train.data.synth import (SCENARIOS, Degradation, degrade, simulate,
+                                  write_tracks_csv)
 
 DURATION_S = 150.0
 MAINLINE_Y = -10.5   # the right edge of lane 2; below it a vehicle is on lane 3 or a ramp
@@ -154,3 +156,71 @@ def test_shipped_sample_is_small_synthetic_traffic() -> None:
     assert sample.median_interval() == pytest.approx(0.1)
     assert 20 <= len(sample.agent_names) <= 200
     assert np.any(sample.xy[:, 1] < RAMP_Y)  # it shows the ramps too
+
+
+def test_weave_mergers_and_exiters_cross_on_one_lane(tables: dict[str, TrackTable]) -> None:
+    """In ``weave`` lane 3 is one auxiliary lane that mergers leave and exiters enter along the
+    same stretch; in ``mixed`` its acceleration and deceleration parts are 70 m apart."""
+    def lane3_reach(scenario: str) -> tuple[np.ndarray, np.ndarray]:
+        mergers, exiters = [], []
+        for _, xy in tracks(tables[scenario]):
+            on_lane3 = xy[np.abs(xy[:, 1] + 12.25) < 0.5, 0]
+            if on_lane3.size and xy[0, 1] < RAMP_Y < MAINLINE_Y < xy[-1, 1]:
+                mergers.append(on_lane3.max())  # where it left lane 3
+            elif on_lane3.size and xy[0, 1] > MAINLINE_Y > RAMP_Y > xy[-1, 1]:
+                exiters.append(on_lane3.min())  # where it reached lane 3
+        return np.array(mergers), np.array(exiters)
+
+    mergers, exiters = lane3_reach("weave")
+    assert mergers.size > 5 and exiters.size > 5
+    # some exiters reach lane 3 before the last mergers have left it
+    assert np.mean(exiters < np.quantile(mergers, 0.75)) > 0.2
+    mergers, exiters = lane3_reach("mixed")
+    assert exiters.min() > mergers.max()
+
+
+TRACKER = Degradation(noise_m=0.2, drop_rate=0.05, gap_per_s=0.02, gap_s=(0.5, 2.0))
+
+
+@pytest.fixture(scope="module")
+def clean() -> TrackTable:
+    return simulate("weave", 5, 60.0)
+
+
+def test_degradation_is_deterministic_per_seed_and_off_by_default(clean: TrackTable) -> None:
+    first, again, other = (degrade(clean, TRACKER, seed) for seed in (1, 1, 2))
+    np.testing.assert_array_equal(first.xy, again.xy)
+    np.testing.assert_array_equal(first.time, again.time)
+    assert len(first) != len(other) or not np.allclose(first.xy, other.xy)
+    untouched = degrade(clean, Degradation(), 1)
+    np.testing.assert_array_equal(untouched.xy, clean.xy)
+    np.testing.assert_array_equal(untouched.agent_names[untouched.agent],
+                                  clean.agent_names[clean.agent])
+
+
+def test_degradation_adds_the_stated_noise_and_drops_the_stated_share(clean: TrackTable) -> None:
+    noisy = degrade(clean, Degradation(noise_m=0.2), 3)
+    assert np.std(noisy.xy - clean.xy) == pytest.approx(0.2, rel=0.02)
+    dropped = degrade(clean, Degradation(drop_rate=0.05), 3)
+    assert 1 - len(dropped) / len(clean) == pytest.approx(0.05, abs=0.005)
+    # frames lost one by one are interpolated over: every vehicle stays one segment
+    grid = resample(dropped, 0.4)
+    assert np.mean(np.bincount(grid.agent) == 1) > 0.99
+
+
+def test_gaps_are_missing_rows_that_split_tracks(clean: TrackTable, tmp_path: Path) -> None:
+    path = tmp_path / "degraded.csv"
+    write_tracks_csv(degrade(clean, Degradation(gap_per_s=0.05, gap_s=(0.5, 2.0)), 4), path)
+    gappy = read_tracks_csv(path)  # the gaps survive the CSV: rows are missing, not marked
+    steps = np.concatenate([np.diff(time) for time, _ in tracks(gappy)])
+    holes = steps[steps > 0.15]
+    # a 0.5-2 s gap at 10 Hz leaves a 0.6-2.1 s hole; only gaps that overlap leave longer ones
+    assert holes.size > 10 and holes.min() > 0.55 and np.quantile(holes, 0.9) < 2.15
+    grid = resample(gappy, 0.4)
+    assert grid.agent.size > len(np.unique(grid.agent))  # a gap longer than a step splits
+
+
+def test_degradation_out_of_range_is_refused() -> None:
+    for bad in ({"noise_m": -0.1}, {"drop_rate": 1.0}, {"gap_per_s": -1.0}, {"gap_s": (2.0, 1.0)}):
+        with pytest.raises(ValueError, match="out of range"):
+            Degradation(**bad)

@@ -111,10 +111,37 @@ std::optional<std::string> json_string(std::string_view s) {
     return out;
 }
 
+// Keys added after schema 1: optional in a model of an older schema, then this JSON value.
+struct LaterKey {
+    std::string_view name;
+    int since;
+    std::string_view json_default;
+};
+constexpr LaterKey kLaterKeys[] = {
+    {"agent_type", 2, "\"unknown\""},
+    {"temperature", 2, "1.0"},
+    {"license", 3, "\"unspecified\""},
+};
+
 class PropReader {
 public:
     PropReader(const std::map<std::string, std::string>& props, const std::string& source)
         : props_(props), source_(source) {}
+
+    // The schema the other keys are read by: gcf.schema_version when present (read first, so
+    // that its own type and range errors come first), else this runtime's, so that a file
+    // without gcf keys reports its first missing key in field order.
+    void read_schema() {
+        if (props_.count(kMetadataPrefix + std::string("schema_version")) == 0) return;
+        schema_ = integer("schema_version");
+        if (schema_ < kMinSchemaVersion || schema_ > kSchemaVersion) {
+            throw Error("metadata schema " + std::to_string(schema_) +
+                            " is outside the schemas this runtime reads (" +
+                            std::to_string(kMinSchemaVersion) + " to " +
+                            std::to_string(kSchemaVersion) + ")",
+                        source_);
+        }
+    }
 
     double number(const char* name) const { return parsed(name, json_number, "a number"); }
     std::string text(const char* name) const { return parsed(name, json_string, "a string"); }
@@ -140,9 +167,13 @@ private:
         return detail::py_repr(kMetadataPrefix + std::string(name));
     }
 
-    const std::string& raw(const char* name) const {
+    std::string_view raw(const char* name) const {
         const auto it = props_.find(kMetadataPrefix + std::string(name));
         if (it == props_.end()) {
+            for (const LaterKey& later : kLaterKeys) {
+                if (later.since > schema_ && later.name == std::string_view(name))
+                    return later.json_default;
+            }
             throw Error(
                 "metadata key " + key_repr(name) +
                     " is missing; this is not a gcf export (re-export it with `gcf export`)",
@@ -167,6 +198,7 @@ private:
 
     const std::map<std::string, std::string>& props_;
     const std::string& source_;
+    int schema_ = kSchemaVersion;
 };
 
 }  // namespace
@@ -179,7 +211,8 @@ SceneSpec ModelMetadata::spec() const {
 
 ModelMetadata ModelMetadata::from_props(const std::map<std::string, std::string>& props,
                                         const std::string& source) {
-    const PropReader read(props, source);
+    PropReader read(props, source);
+    read.read_schema();
     ModelMetadata m;
     // Field order of the Python dataclass, so that the first missing key reported is the same.
     m.dt = read.number("dt");
@@ -193,6 +226,7 @@ ModelMetadata ModelMetadata::from_props(const std::map<std::string, std::string>
     m.variant = read.text("variant");
     m.data = read.text("data");
     m.agent_type = read.text("agent_type");
+    m.license = read.text("license");
     m.package_version = read.text("package_version");
     m.checkpoint_sha256 = read.text("checkpoint_sha256");
     m.with_attention = read.flag("with_attention");
@@ -202,13 +236,8 @@ ModelMetadata ModelMetadata::from_props(const std::map<std::string, std::string>
     m.convention = read.text("convention");
     m.convention_version = read.integer("convention_version");
     m.stationary_eps = read.number("stationary_eps");
-    m.schema_version = read.integer("schema_version");
+    m.schema_version = read.integer("schema_version");  // range checked by read_schema()
 
-    if (m.schema_version != kSchemaVersion) {
-        throw Error("metadata schema " + std::to_string(m.schema_version) +
-                        " is not the supported " + std::to_string(kSchemaVersion),
-                    source);
-    }
     if (m.convention != kConvention || m.convention_version != kConventionVersion) {
         throw Error("normalization convention " + m.convention + " v" +
                         std::to_string(m.convention_version) + " is not the supported " +

@@ -1,12 +1,14 @@
 cmake_minimum_required(VERSION 3.16)  # NEW policies in script mode
-# Bad input to gcf_predict ends with exit code 2 and one stderr line naming file:line and field.
-# Run as: cmake -DGCF_PREDICT=... -DMODEL=... -DWORK=... -P cli_errors.cmake
+# Bad input to gcf_predict ends with exit code 2 and one stderr line naming file:line and field;
+# a usage error with exit code 64 (EX_USAGE); --version and -h/--help with 0.
+# Run as: cmake -DGCF_PREDICT=... -DMODEL=... -DVERSION=... -DWORK=... [-DSANITIZE=ON]
+#         -P cli_errors.cmake
 file(REMOVE_RECURSE "${WORK}")
 file(MAKE_DIRECTORY "${WORK}")
 set(failures 0)
 
 function(expect name want_rc regex)
-  execute_process(COMMAND "${GCF_PREDICT}" ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out
+  execute_process(COMMAND ${GCF_PREDICT} ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out
                   ERROR_VARIABLE err)
   string(STRIP "${err}" err)
   string(REGEX MATCHALL "\n" newlines "${err}")
@@ -46,10 +48,17 @@ expect(inf 2 "inf.csv:2: field 't': not a finite number \\(inf\\)" "${WORK}/inf.
 expect(duplicate 2 "dup.csv:3: field 't': agent 'a' has two different positions at time 0 \\(also line 2\\)" "${WORK}/dup.csv" --model "${MODEL}")
 expect(width 2 "width.csv:2: expected 4 fields, found 3" "${WORK}/width.csv" --model "${MODEL}")
 expect(empty 2 "empty.csv:1: empty file" "${WORK}/empty.csv" --model "${MODEL}")
-expect(missing_model 2 "nowhere.onnx: no such model file" "${WORK}/good.csv" --model "${WORK}/nowhere.onnx")
+expect(missing_model_file 2 "nowhere.onnx: no such model file" "${WORK}/good.csv" --model "${WORK}/nowhere.onnx")
 expect(not_a_model 2 "model.txt: cannot load ONNX model" "${WORK}/good.csv" --model "${WORK}/model.txt")
-expect(unknown_option 2 "no such option: --frobnicate" "${WORK}/good.csv" --model "${MODEL}" --frobnicate 1)
-expect(bad_float 2 "invalid value for --time-unit" "${WORK}/good.csv" --model "${MODEL}" --time-unit fast)
+# Usage errors: exit 64, the same one-line form, pointing at --help.
+set(usage_tail " \\(see gcf_predict --help\\)$")
+expect(unknown_option 64 "^gcf_predict: error: no such option: --frobnicate${usage_tail}" "${WORK}/good.csv" --model "${MODEL}" --frobnicate 1)
+expect(bad_float 64 "^gcf_predict: error: invalid value for --time-unit: 'fast' is not a valid float${usage_tail}" "${WORK}/good.csv" --model "${MODEL}" --time-unit fast)
+expect(bad_integer 64 "invalid value for --top-k: '2.5' is not a valid integer${usage_tail}" "${WORK}/good.csv" --model "${MODEL}" --top-k 2.5)
+expect(missing_tracks 64 "missing argument 'TRACKS'${usage_tail}" --model "${MODEL}")
+expect(missing_model 64 "missing option '--model'${usage_tail}" "${WORK}/good.csv")
+expect(missing_value 64 "option --at requires an argument${usage_tail}" "${WORK}/good.csv" --model "${MODEL}" --at)
+expect(extra_argument 64 "got unexpected extra argument \\(more.csv\\)${usage_tail}" "${WORK}/good.csv" more.csv --model "${MODEL}")
 expect(bad_unit 2 "time unit must be a positive number" "${WORK}/good.csv" --model "${MODEL}" --time-unit 0)
 expect(off_grid 2 "field 'at': prediction time 0.123 s is not on the model grid" "${WORK}/good.csv" --model "${MODEL}" --time-unit 0.1 --at 1.23)
 expect(coarse 2 "good.csv: input is sampled every 10 s, coarser than the model step" "${WORK}/good.csv" --model "${MODEL}" --time-unit 10)
@@ -73,6 +82,45 @@ file(SHA256 "${WORK}/good.csv" good_sha_after)
 if(NOT good_sha STREQUAL good_sha_after)
   message("FAIL out_is_input: the input changed")
   math(EXPR failures "${failures} + 1")
+endif()
+
+# --version: exactly "gcf_predict <version>" on stdout; -h and --help: the usage text, with the
+# exit codes. All exit 0 with nothing on stderr.
+foreach(flag --version -h --help)
+  execute_process(COMMAND "${GCF_PREDICT}" ${flag} RESULT_VARIABLE rc OUTPUT_VARIABLE out
+                  ERROR_VARIABLE err)
+  if(flag STREQUAL "--version")
+    set(ok_out "^gcf_predict ${VERSION}\n$")
+  else()
+    set(ok_out "^Usage: gcf_predict TRACKS --model MODEL.onnx.*-h, --help.*Exit codes:.*  64 ")
+  endif()
+  if(NOT rc EQUAL 0 OR NOT err STREQUAL "" OR NOT out MATCHES "${ok_out}")
+    message("FAIL ${flag}: exit ${rc}, stdout '${out}', stderr '${err}'")
+    math(EXPR failures "${failures} + 1")
+  else()
+    string(REGEX REPLACE "\n.*" "" first "${out}")
+    message("ok   ${flag}: ${first}")
+  endif()
+endforeach()
+
+# Out of memory: exit 2 with one line naming what did not fit, never an internal error or a
+# crash. A 4,000,000-row track file read under a 250 MB address-space limit (a small run needs
+# about 100 MB); not under the sanitizers, whose shadow memory needs terabytes of address space.
+find_program(SH sh)
+find_program(SEQ seq)
+if(SANITIZE)
+  message("skip out_of_memory: address-space limits and the sanitizers do not mix")
+elseif(NOT SH OR NOT SEQ)
+  message("skip out_of_memory: no sh or seq here")
+else()
+  execute_process(COMMAND "${SH}" -c "echo t,agent_id,x,y; \"$0\" -f '%.0f,a,1,2' 0 3999999" "${SEQ}"
+                  OUTPUT_FILE "${WORK}/big.csv" RESULT_VARIABLE rc)
+  set(GCF_PREDICT_REAL "${GCF_PREDICT}")
+  set(GCF_PREDICT "${SH}" -c "ulimit -v 250000 && exec \"$0\" \"$@\"" "${GCF_PREDICT_REAL}")
+  expect(out_of_memory 2 "^gcf_predict: error: [^ ]*big.csv: out of memory: [a-z ]+ did not fit$"
+         "${WORK}/big.csv" --model "${MODEL}" --at 12 --out "${WORK}/big_out.csv")
+  set(GCF_PREDICT "${GCF_PREDICT_REAL}")
+  file(REMOVE "${WORK}/big.csv")
 endif()
 
 # A full disk on stdout: exit 2 with one line; a closed pipe: exit 141, quietly.

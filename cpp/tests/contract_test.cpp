@@ -1,11 +1,14 @@
 // The scene contract (contract.hpp) and the track reader, against the rules of gcf_rt's
-// spec/tracks/scene/normalize. No model needed.
+// spec/tracks/scene/normalize, the metadata schemas and the version. No model needed.
+// Usage: contract_test VERSION_FILE (runtime/src/gcf_rt/VERSION, the one version of gcf).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -13,6 +16,7 @@
 #include "gcf/contract.hpp"
 #include "gcf/metadata.hpp"
 #include "gcf/track_csv.hpp"
+#include "gcf/version.hpp"
 
 using namespace gcf;
 
@@ -287,44 +291,49 @@ TEST(csv_reader_mirrors_python_messages) {
                  "time unit must be a positive number of seconds, got 0.0");
 }
 
+// A complete schema-3 model: every key, as `gcf export` writes them.
+static std::map<std::string, std::string> schema3_props() {
+    return {{"gcf.dt", "0.4"},
+            {"gcf.t_obs", "8"},
+            {"gcf.t_pred", "12"},
+            {"gcf.k_modes", "20"},
+            {"gcf.top_k", "6"},
+            {"gcf.n_max", "32"},
+            {"gcf.radius", "30.0"},
+            {"gcf.target_as_neighbor", "true"},
+            {"gcf.variant", "\"gcf\""},
+            {"gcf.data", "\"eth\""},
+            {"gcf.agent_type", "\"pedestrian\""},
+            {"gcf.license", "\"MIT\""},
+            {"gcf.package_version", "\"0.1.0\""},
+            {"gcf.checkpoint_sha256", "\"ab\""},
+            {"gcf.with_attention", "false"},
+            {"gcf.precision", "\"fp32\""},
+            {"gcf.temperature", "1.5"},
+            {"gcf.val_metrics", "{\"ade\": 1}"},
+            {"gcf.convention", "\"gcf-target-frame\""},
+            {"gcf.convention_version", "1"},
+            {"gcf.stationary_eps", "0.001"},
+            {"gcf.schema_version", "3"}};
+}
+
 TEST(metadata_parsing_refuses_foreign_models) {
-    std::map<std::string, std::string> props{{"gcf.dt", "0.4"},
-                                             {"gcf.t_obs", "8"},
-                                             {"gcf.t_pred", "12"},
-                                             {"gcf.k_modes", "20"},
-                                             {"gcf.top_k", "6"},
-                                             {"gcf.n_max", "32"},
-                                             {"gcf.radius", "30.0"},
-                                             {"gcf.target_as_neighbor", "true"},
-                                             {"gcf.variant", "\"gcf\""},
-                                             {"gcf.data", "\"eth\""},
-                                             {"gcf.agent_type", "\"pedestrian\""},
-                                             {"gcf.package_version", "\"0.1.0\""},
-                                             {"gcf.checkpoint_sha256", "\"ab\""},
-                                             {"gcf.with_attention", "false"},
-                                             {"gcf.precision", "\"fp32\""},
-                                             {"gcf.temperature", "1.5"},
-                                             {"gcf.val_metrics", "{\"ade\": 1}"},
-                                             {"gcf.convention", "\"gcf-target-frame\""},
-                                             {"gcf.convention_version", "1"},
-                                             {"gcf.stationary_eps", "0.001"},
-                                             {"gcf.schema_version", "2"}};
+    const std::map<std::string, std::string> props = schema3_props();
     const ModelMetadata m = ModelMetadata::from_props(props, "m.onnx");
     CHECK(m.t_obs == 8 && m.top_k == 6 && m.variant == "gcf" && m.spec().n_max == 32);
-    CHECK(m.agent_type == "pedestrian" && m.temperature == 1.5);
+    CHECK(m.agent_type == "pedestrian" && m.temperature == 1.5 && m.license == "MIT");
+    CHECK(m.schema_version == 3);
     const auto with = [&](const std::string& key, const std::string& value) {
         auto copy = props;
         copy[key] = value;
         return copy;
     };
-    for (const char* key : {"dt", "agent_type", "temperature"}) {
+    for (const char* key : {"dt", "agent_type", "license", "temperature", "schema_version"}) {
         auto missing = props;
         missing.erase(kMetadataPrefix + std::string(key));
         CHECK_THROWS(ModelMetadata::from_props(missing, "m.onnx"),
                      "m.onnx: metadata key 'gcf." + std::string(key) + "' is missing");
     }
-    CHECK_THROWS(ModelMetadata::from_props(with("gcf.schema_version", "1"), "m"),
-                 "metadata schema 1 is not the supported 2");
     CHECK_THROWS(ModelMetadata::from_props(with("gcf.temperature", "0"), "m"),
                  "m: temperature=0.0 must be a positive finite number");
     CHECK_THROWS(ModelMetadata::from_props(with("gcf.temperature", "-2.5"), "m"),
@@ -350,6 +359,85 @@ TEST(metadata_parsing_refuses_foreign_models) {
     CHECK_THROWS(ModelMetadata::from_props(with("gcf.t_obs", "1"), "m"), "invalid scene spec");
     CHECK_THROWS(ModelMetadata::from_props(with("gcf.n_max", "100000000"), "m"), "out of range");
     CHECK_THROWS(ModelMetadata::from_props(with("gcf.top_k", "21"), "m"), "top_k=21");
+}
+
+// Every schema from kMinSchemaVersion up to kSchemaVersion is read; a key added after schema 1
+// takes its default in a model of an older schema and is required from its own schema on.
+TEST(metadata_schemas_1_to_3_are_read_with_defaults_for_later_keys) {
+    CHECK(kMinSchemaVersion == 1 && kSchemaVersion == 3);
+    const auto without = [](std::map<std::string, std::string> props, const std::string& schema,
+                            std::initializer_list<const char*> keys) {
+        props["gcf.schema_version"] = schema;
+        for (const char* key : keys) props.erase(kMetadataPrefix + std::string(key));
+        return props;
+    };
+    const auto props = schema3_props();
+
+    const ModelMetadata v2 = ModelMetadata::from_props(without(props, "2", {"license"}), "m");
+    CHECK(v2.license == "unspecified" && v2.schema_version == 2);
+    CHECK(v2.agent_type == "pedestrian" && v2.temperature == 1.5);  // present: read as given
+    const ModelMetadata v1 = ModelMetadata::from_props(
+        without(props, "1", {"agent_type", "temperature", "license"}), "m");
+    CHECK(v1.agent_type == "unknown" && v1.temperature == 1.0 && v1.license == "unspecified");
+    CHECK(v1.schema_version == 1 && v1.t_obs == 8);
+    // A schema-2 model keeps its own keys required; present later keys are read and checked.
+    CHECK(ModelMetadata::from_props(without(props, "2", {}), "m").license == "MIT");
+    for (const char* key : {"agent_type", "temperature"}) {
+        CHECK_THROWS(ModelMetadata::from_props(without(props, "2", {key}), "m"),
+                     "m: metadata key 'gcf." + std::string(key) +
+                         "' is missing; this is not a gcf export");
+    }
+    CHECK_THROWS(ModelMetadata::from_props(without(props, "3", {"license"}), "m.onnx"),
+                 "m.onnx: metadata key 'gcf.license' is missing; this is not a gcf export");
+    auto bad_license = without(props, "1", {});
+    bad_license["gcf.license"] = "3";
+    CHECK_THROWS(ModelMetadata::from_props(bad_license, "m"),
+                 "metadata key 'gcf.license' is not JSON a string: '3'");
+
+    // Outside 1..3: refused before any other key, whatever else the model lacks.
+    for (const char* schema : {"4", "0"}) {
+        const std::string message = std::string("m.onnx: metadata schema ") + schema +
+                                    " is outside the schemas this runtime reads (1 to 3)";
+        CHECK_THROWS(ModelMetadata::from_props(without(props, schema, {}), "m.onnx"), message);
+        CHECK_THROWS(ModelMetadata::from_props(without(props, schema, {"dt", "license"}), "m.onnx"),
+                     message);
+    }
+    // gcf.schema_version is read first: its type error comes before a missing dt.
+    CHECK_THROWS(ModelMetadata::from_props(without(props, "\"3\"", {"dt"}), "m"),
+                 "m: metadata key 'gcf.schema_version' is not JSON an integer: '\"3\"'");
+    CHECK_THROWS(ModelMetadata::from_props(without(props, "-1", {}), "m"),
+                 "metadata key 'gcf.schema_version' is out of range: -1");
+    // Without gcf.schema_version the model is read as the current schema: the first missing key
+    // in field order is named, for a file without gcf keys too.
+    CHECK_THROWS(ModelMetadata::from_props({}, "m"), "m: metadata key 'gcf.dt' is missing");
+    auto unversioned = props;
+    unversioned.erase("gcf.schema_version");
+    unversioned.erase("gcf.license");
+    CHECK_THROWS(ModelMetadata::from_props(unversioned, "m"),
+                 "metadata key 'gcf.license' is missing");
+    // The convention rule is unchanged: exactly gcf-target-frame v1, in every schema.
+    auto old_convention = without(props, "1", {});
+    old_convention["gcf.convention_version"] = "2";
+    CHECK_THROWS(ModelMetadata::from_props(old_convention, "m"),
+                 "normalization convention gcf-target-frame v2 is not the supported "
+                 "gcf-target-frame v1");
+}
+
+// The one version: the library's gcf::version(), the headers' macros and the version file agree.
+TEST(version_is_the_version_file) {
+    CHECK(std::string(gcf::version()) == GCF_VERSION_STRING);
+    CHECK(std::string(GCF_VERSION_STRING) == std::to_string(GCF_VERSION_MAJOR) + "." +
+                                                 std::to_string(GCF_VERSION_MINOR) + "." +
+                                                 std::to_string(GCF_VERSION_PATCH));
+    CHECK(!test::args().empty());
+    if (test::args().empty()) return;
+    std::ifstream file(test::args().at(0), std::ios::binary);
+    CHECK(file.good());
+    std::string text{std::istreambuf_iterator<char>(file), std::istreambuf_iterator<char>()};
+    CHECK(!text.empty() && text.back() == '\n');  // one line, "0.2.0\n"
+    while (!text.empty() && (text.back() == '\n' || text.back() == '\r' || text.back() == ' '))
+        text.pop_back();
+    CHECK(text == GCF_VERSION_STRING);
 }
 
 // Issue 17, class 1: a far-off but finite time is refused naming file, line, field.

@@ -2,8 +2,10 @@
 
 Runs both command lines on the shipped sample and on generated edge cases (a stationary agent,
 gaps, unsorted rows, UTM-scale offsets, 2.5 Hz input, frame numbers with other column names,
-timestamp jitter, duplicate rows, awkward ids) and on bad files, then compares row by row: keys
-exactly, numbers to 1e-5 relative with a 1e-4 absolute floor. With --write-golden DIR it also
+timestamp jitter, duplicate rows, awkward ids), on bad files and models (also models of every
+metadata schema the runtimes read, and of none they read) and on usage errors, then compares row
+by row: keys exactly, numbers to 1e-5 relative with a 1e-4 absolute floor; for bad input the exit
+code (2) and the message, for usage errors the exit code (64 from both). With --write-golden DIR it also
 stores small goldens (one busy time per case, two modes) for tests/golden_check.cmake.
 
 Exit codes: 0 agree, 1 differ, 77 skipped (gcf_rt has no `predict` command yet).
@@ -25,6 +27,7 @@ import numpy as np
 
 REL, ABS = 1e-5, 1e-4
 SKIP = 77
+EXIT_BAD_INPUT, EXIT_USAGE = 2, 64  # both CLIs; 64 is EX_USAGE of sysexits.h
 
 
 @dataclass(frozen=True)
@@ -37,6 +40,7 @@ class Case:
     golden: bool = True  # also stored (one busy time, two modes) by --write-golden
     model: Path | None = None  # instead of --model
     out_is_src: bool = False  # --out names the input, which must survive unchanged
+    usage: bool = False  # a usage error: only the exit codes are compared (EXIT_USAGE)
 
 
 def world(rng: np.random.Generator, agents: int, seconds: float, rate_hz: float,
@@ -172,6 +176,17 @@ def bad_inputs(work: Path) -> list[Case]:
     return cases
 
 
+def usage_errors(work: Path) -> list[Case]:
+    """Command lines either CLI refuses before reading anything: exit 64 from both (the
+    wording is each argument parser's own)."""
+    tracks = work / "stationary.csv"
+    return [Case(f"usage_{name}", tracks, args, bad=True, usage=True, golden=False)
+            for name, args in (("unknown_option", ["--frobnicate", "1"]),
+                               ("top_k_text", ["--top-k", "abc"]),
+                               ("time_unit_text", ["--time-unit", "fast"]),
+                               ("extra_argument", ["more.csv"]))]
+
+
 def hostile_models(work: Path, model: Path) -> list[Case]:
     """Models whose metadata or outputs break the contract (issue 17, classes 7 and 8)."""
     import onnx
@@ -180,18 +195,34 @@ def hostile_models(work: Path, model: Path) -> list[Case]:
     base = onnx.load(str(model))
     cases = []
 
-    def variant(name: str, edit) -> None:
+    def variant(name: str, edit, bad: bool = True) -> None:
         copy = onnx.ModelProto()
         copy.CopyFrom(base)
         edit(copy)
         path = work / f"model_{name}.onnx"
         onnx.save(copy, str(path))
-        cases.append(Case(f"bad_model_{name}", work / "stationary.csv", bad=True, model=path))
+        prefix = "bad_model" if bad else "model"
+        cases.append(Case(f"{prefix}_{name}", work / "stationary.csv", bad=bad, model=path,
+                          golden=False))
 
     def props(**values: str):
         def edit(m) -> None:
             for prop in m.metadata_props:
                 prop.value = values.get(prop.key.removeprefix("gcf."), prop.value)
+        return edit
+
+    def schema(version: int, drop: tuple[str, ...] = (), **values: str):
+        """gcf.schema_version set to `version`, the keys in `drop` removed, `values` set (added
+        when missing): whatever schema the shipped model has."""
+        def edit(m) -> None:
+            wanted = {"schema_version": str(version), **values}
+            kept = [p for p in m.metadata_props if p.key.removeprefix("gcf.") not in drop]
+            del m.metadata_props[:]
+            m.metadata_props.extend(kept)
+            for prop in m.metadata_props:
+                prop.value = wanted.pop(prop.key.removeprefix("gcf."), prop.value)
+            for key, value in wanted.items():
+                m.metadata_props.add(key="gcf." + key, value=value)
         return edit
 
     def zero_probabilities(m) -> None:
@@ -215,6 +246,19 @@ def hostile_models(work: Path, model: Path) -> list[Case]:
     variant("flag_text", props(target_as_neighbor='"yes"'))
     variant("zero_probabilities", zero_probabilities)
     variant("fixed_batch", fixed_batch)
+    # Metadata schemas: 1..3 are read (keys added later take their defaults in older schemas),
+    # others refused; a schema that has a key requires it.
+    variant("schema_4", schema(4))
+    variant("schema_0", schema(0))
+    variant("schema_3_no_license", schema(3, drop=("license",)))
+    variant("schema_3_license_number", schema(3, license="3"))
+    variant("schema_3_license", schema(3, license='"MIT"'), bad=False)
+    variant("schema_2_no_license", schema(2, drop=("license",)), bad=False)
+    variant("schema_2_no_temperature", schema(2, drop=("temperature", "license")))
+    variant("schema_1_defaults", schema(1, drop=("agent_type", "temperature", "license")),
+            bad=False)
+    variant("schema_text", schema(3, schema_version='"3"'))
+    variant("no_schema_no_license", schema(3, drop=("schema_version", "license")))
     return cases
 
 
@@ -304,7 +348,8 @@ def main() -> int:
                   Case("sample_json", sample, fmt="json")]
     else:
         print(f"warning: no sample CSV at {opts.sample}; generated cases only")
-    cases += edge_cases(work) + bad_inputs(work) + hostile_models(work, Path(opts.model))
+    cases += (edge_cases(work) + bad_inputs(work) + usage_errors(work)
+              + hostile_models(work, Path(opts.model)))
 
     failures, golden = 0, []
     for case in cases:
@@ -320,11 +365,19 @@ def main() -> int:
         problems = []
         if case.src.read_bytes() != before:
             problems.append("the input file changed")
-        if py.returncode != cpp.returncode:
-            problems.append(f"exit {cpp.returncode}, Python {py.returncode}")
         py_msg, cpp_msg = message(py.stderr, "gcf-rt"), message(cpp.stderr, "gcf_predict")
-        if py_msg != cpp_msg:
-            problems.append(f"stderr\n    C++:    {cpp_msg}\n    Python: {py_msg}")
+        if case.usage:
+            if (py.returncode, cpp.returncode) != (EXIT_USAGE, EXIT_USAGE):
+                problems.append(f"exit {cpp.returncode}, Python {py.returncode}, both must be "
+                                f"{EXIT_USAGE} (usage error)\n    C++:    {cpp_msg}\n"
+                                f"    Python: {py_msg}")
+        else:
+            if py.returncode != cpp.returncode:
+                problems.append(f"exit {cpp.returncode}, Python {py.returncode}")
+            elif case.bad and cpp.returncode != EXIT_BAD_INPUT:
+                problems.append(f"exit {cpp.returncode} from both, bad input is {EXIT_BAD_INPUT}")
+            if py_msg != cpp_msg:
+                problems.append(f"stderr\n    C++:    {cpp_msg}\n    Python: {py_msg}")
         if not case.bad and py.returncode == 0 and not problems:
             diff = (compare_json if case.fmt == "json" else compare_csv)(outs["py"], outs["cpp"])
             if diff:

@@ -54,7 +54,8 @@ std::vector<Point> transformed(std::vector<Point> rows, double angle, Point shif
 TEST(loads_metadata_once) {
     const Predictor& p = shared_predictor();
     const ModelMetadata& m = p.metadata();
-    CHECK(m.schema_version == kSchemaVersion);
+    CHECK(m.schema_version >= kMinSchemaVersion && m.schema_version <= kSchemaVersion);
+    CHECK(!m.license.empty());  // the model's, or "unspecified" before schema 3
     CHECK(p.modes() == m.top_k && p.modes() >= 1);
     CHECK(p.spec().t_obs == m.t_obs && p.spec().n_max == m.n_max);
 }
@@ -247,8 +248,19 @@ TEST(models_with_wrong_metadata_are_refused) {
                  "metadata key 'gcf.dt' is missing; this is not a gcf export");
     CHECK_THROWS(Predictor(with_props("no_tobs.onnx", edit("gcf.t_obs", std::nullopt))),
                  "'gcf.t_obs' is missing");
-    CHECK_THROWS(Predictor(with_props("schema.onnx", edit("gcf.schema_version", "1"))),
-                 "metadata schema 1 is not the supported 2");
+    CHECK_THROWS(Predictor(with_props("schema.onnx", edit("gcf.schema_version", "4"))),
+                 "schema.onnx: metadata schema 4 is outside the schemas this runtime reads "
+                 "(1 to 3)");
+    // Whatever schema the shipped model has: as schema 2 it may lack gcf.license, as 3 not.
+    auto v2 = edit("gcf.schema_version", "2");
+    v2.erase("gcf.license");
+    CHECK(Predictor(with_props("v2.onnx", v2)).metadata().license == "unspecified");
+    auto v3 = edit("gcf.schema_version", "3");
+    v3["gcf.license"] = "\"research only\"";
+    CHECK(Predictor(with_props("v3.onnx", v3)).metadata().license == "research only");
+    v3.erase("gcf.license");
+    CHECK_THROWS(Predictor(with_props("v3_no_license.onnx", v3)),
+                 "v3_no_license.onnx: metadata key 'gcf.license' is missing");
     CHECK_THROWS(Predictor(with_props("no_temp.onnx", edit("gcf.temperature", std::nullopt))),
                  "'gcf.temperature' is missing");
     CHECK_THROWS(Predictor(with_props("temp.onnx", edit("gcf.temperature", "-1"))),

@@ -59,9 +59,19 @@ const char* usage() {
            "grid)\n"
            "  --top-k K          keep the K most probable modes (at most the model's)\n"
            "  --out FILE         output file, .csv or .json (default: CSV on stdout)\n"
-           "  --help             show this message\n"
+           "  --version          print the version (gcf_predict MAJOR.MINOR.PATCH) and exit\n"
+           "  -h, --help         show this message and exit\n"
            "\n"
-           "Bad input ends with one line on stderr naming file, line and field, and exit code 2.\n";
+           "Errors end with one line on stderr, 'gcf_predict: error: <message>', naming file,\n"
+           "line and field for bad input.\n"
+           "\n"
+           "Exit codes:\n"
+           "  0    success\n"
+           "  2    bad input: track file, model file or its metadata, output path, or out of\n"
+           "       memory (the message names what did not fit)\n"
+           "  64   usage error: unknown option, missing argument, option value of the wrong type\n"
+           "  1    internal error\n"
+           "  141  stdout closed early (e.g. `| head`), quietly\n";
 }
 
 CliOptions parse_cli(int argc, const char* const* argv) {
@@ -86,6 +96,8 @@ CliOptions parse_cli(int argc, const char* const* argv) {
             options_done = true;
         } else if (!options_done && (arg == "--help" || arg == "-h")) {
             opts.help = true;
+        } else if (!options_done && arg == "--version") {
+            opts.version = true;
         } else if (!options_done && arg.size() > 1 && arg[0] == '-') {
             const std::size_t eq = arg.find('=');
             const std::string name = arg.substr(0, eq);
@@ -104,7 +116,7 @@ CliOptions parse_cli(int argc, const char* const* argv) {
             throw UsageError("got unexpected extra argument (" + arg + ")");
         }
     }
-    if (opts.help) return opts;
+    if (opts.help || opts.version) return opts;
     if (opts.tracks.empty()) throw UsageError("missing argument 'TRACKS'");
     if (opts.model.empty()) throw UsageError("missing option '--model'");
     return opts;

@@ -19,9 +19,17 @@ struct CliOptions {
     std::optional<int> top_k;
     std::optional<std::string> out;  // .csv or .json; stdout (CSV) when absent
     bool help = false;
+    bool version = false;
 };
 
-// A command line that cannot be parsed (exit code 2, like a typer usage error).
+// Exit codes of gcf_predict (and of `gcf-rt`): documented in usage() and cpp/README.md.
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitInternal = 1;  // a bug: an exception that is not about the input
+inline constexpr int kExitBadInput = 2;  // track file, model file or metadata, out of memory
+inline constexpr int kExitUsage = 64;    // EX_USAGE of sysexits.h: the command line is wrong
+
+// A command line that cannot be parsed: unknown option, missing argument, an option value that
+// is not a number (exit code kExitUsage, like a click usage error of `gcf-rt`).
 struct UsageError : std::runtime_error {
     using std::runtime_error::runtime_error;
 };

@@ -1,9 +1,10 @@
 // gcf_predict: the C++ twin of `gcf-rt predict` (gcf_rt/cli.py, Predictor.predict_tracks): same
-// options, same CSV, same one-line errors with exit code 2.
+// options, same CSV, same one-line errors and exit codes (cli_options.hpp).
 #include <algorithm>
 #include <csignal>
 #include <cmath>
 #include <iostream>
+#include <new>
 #include <optional>
 #include <set>
 #include <string>
@@ -15,6 +16,7 @@
 #include "gcf/predictor.hpp"
 #include "gcf/track_csv.hpp"
 #include "gcf/track_prediction.hpp"
+#include "gcf/version.hpp"
 #include "prediction_writer.hpp"
 #include "python_format.hpp"
 
@@ -24,7 +26,9 @@ using namespace gcf;
 using detail::py_g;
 using detail::py_repr;
 
-constexpr int kExitBadInput = 2;
+using cli::kExitBadInput;
+using cli::kExitInternal;
+using cli::kExitUsage;
 constexpr int kExitBrokenPipe = 128 + SIGPIPE;  // what a shell reports for a tool killed by it
 constexpr std::size_t kListedSkips = 8;  // skipped ids named in the summary before "..."
 
@@ -68,10 +72,25 @@ std::string summary(const TrackTable& table, const Tally& result, const SceneSpe
     return line;
 }
 
+// What run() is building, for the one line an allocation failure ends with.
+struct Stage {
+    std::string path;
+    std::string what;  // what did not fit: "the model", "the track table", ...
+};
+Stage stage;
+
+void enter(const std::string& path, const char* what) {
+    stage.path = path;
+    stage.what = what;
+}
+
 int run(const cli::CliOptions& opts) {
     if (opts.out) cli::check_output_path(*opts.out, {opts.tracks, opts.model});
+    enter(opts.model, "the model");
     const Predictor predictor(opts.model);
+    enter(opts.tracks, "the track table");
     const TrackTable table = read_tracks_csv(opts.tracks, opts.columns, opts.time_unit);
+    enter(opts.tracks, "one block of scenes and predictions");
     Tally tally;
     std::optional<cli::PredictionWriter> writer;
     try {
@@ -90,6 +109,7 @@ int run(const cli::CliOptions& opts) {
                         py_g(opts.time_unit) + " s per unit (--time-unit)",
                     err.path(), err.line(), err.field());
     }
+    enter(opts.out.value_or("<stdout>"), "the output");
     if (!writer) writer.emplace(opts.out, predictor.spec().dt, opts.time_unit);
     writer->commit();
     std::cerr << detail::one_line(summary(table, tally, predictor.spec(), opts.time_unit,
@@ -106,19 +126,30 @@ int main(int argc, char** argv) {
         const cli::CliOptions opts = cli::parse_cli(argc, argv);
         if (opts.help) {
             std::cout << cli::usage();
-            return 0;
+            return cli::kExitOk;
+        }
+        if (opts.version) {
+            std::cout << "gcf_predict " << gcf::version() << "\n";  // the library's version
+            return cli::kExitOk;
         }
         return run(opts);
     } catch (const cli::BrokenPipe&) {
         return kExitBrokenPipe;
     } catch (const cli::UsageError& err) {
         std::cerr << "gcf_predict: error: " << err.what() << " (see gcf_predict --help)\n";
-        return kExitBadInput;
+        return kExitUsage;
     } catch (const Error& err) {
+        std::cerr << "gcf_predict: error: " << err.what() << "\n";
+        return kExitBadInput;
+    } catch (const std::bad_alloc&) {
+        // Bad input too (a file larger than this machine can hold): one line naming what.
+        const Error err(stage.what.empty() ? "out of memory"
+                                           : "out of memory: " + stage.what + " did not fit",
+                        stage.path.empty() ? std::nullopt : std::optional<std::string>(stage.path));
         std::cerr << "gcf_predict: error: " << err.what() << "\n";
         return kExitBadInput;
     } catch (const std::exception& err) {
         std::cerr << "gcf_predict: internal error: " << err.what() << "\n";
-        return 1;
+        return kExitInternal;
     }
 }

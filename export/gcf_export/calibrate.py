@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gcf_rt.plot import check_plot_path
+from gcf_rt.atomic import AtomicFile
+from gcf_rt.plot import check_plot_path, save_figure
 from gcf_rt.scene import NormalizedScenes
 from gcf_train.calibration import fit_temperature, scores_from_probabilities
 from gcf_train.inference import predict_normalized
@@ -41,7 +42,8 @@ class CalibrationReport:
     def write(self, model_path: Path) -> Path:
         """``<model>.calibration.json`` beside the model; returns its path."""
         path = Path(model_path).with_suffix(".calibration.json")
-        path.write_text(json.dumps(asdict(self), indent=2, allow_nan=False) + "\n")
+        with AtomicFile(path) as stream:
+            stream.write(json.dumps(asdict(self), indent=2, allow_nan=False) + "\n")
         return path
 
 
@@ -91,4 +93,4 @@ def plot_reliability(report: CalibrationReport, out: Path) -> None:
              ylabel="share where the top mode is the closest",
              title=f"Reliability, {report.scenes} validation scenes")
     axes.legend(loc="upper left")
-    figure.savefig(out, bbox_inches="tight")
+    save_figure(figure, out, bbox_inches="tight")

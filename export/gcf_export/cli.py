@@ -20,10 +20,13 @@ def export_command(ckpt: Path = typer.Option(..., help="Checkpoint to export (be
                    opset: int = typer.Option(DEFAULT_OPSET, help="ONNX opset."),
                    with_attention: bool = typer.Option(False, help="Also output the attention "
                                                        "maps that `gcf-rt explain` draws."),
-                   quantize: Optional[str] = typer.Option(None, help="Also write an int8 "
-                                                          "twin beside the fp32 file: 'int8' "
-                                                          "(dynamic) or 'int8-static' (QDQ, "
-                                                          "calibrated on validation scenes)."),
+                   quantize: Optional[str] = typer.Option(
+                       None, help="Also write an int8 twin beside the fp32 file (NAME.int8.onnx)"
+                       ": 'int8' (static QDQ, activation scales calibrated on validation scenes: "
+                       "a scene's prediction does not depend on its batch-mates; 'int8-static' "
+                       "is the same) or 'int8-dynamic' (activation scales computed per batch at "
+                       "run time: a scene's prediction depends on the other scenes of its batch, "
+                       "so it is for offline batches only)."),
                    calibrate: bool = typer.Option(True, "--calibrate/--no-calibrate",
                                                   help="Fit the softmax temperature on "
                                                   "validation scenes (--no-calibrate: T = 1, "
@@ -42,16 +45,17 @@ def export_command(ckpt: Path = typer.Option(..., help="Checkpoint to export (be
     for line in result.calibration.lines():
         typer.echo(line)
     typer.echo(f"wrote {result.calibration_path}")
-    if result.int8_path is not None:
-        acc = result.int8_accuracy
-        typer.echo(f"int8: wrote {result.int8_path} ({acc['int8_bytes'] / 1e6:.2f} MB vs "
-                   f"{acc['fp32_bytes'] / 1e6:.2f} MB); validation minADE {acc['fp32_minADE']:.4f}"
-                   f" -> {acc['int8_minADE']:.4f}, minFDE {acc['fp32_minFDE']:.4f} -> "
-                   f"{acc['int8_minFDE']:.4f} ({acc['minFDE_change']:+.2%}) on {acc['scenes']} "
-                   f"scenes")
+    int8 = result.int8_accuracy
+    if int8 is not None:
+        typer.echo(f"wrote {result.int8_path}")
+        for line in int8.lines():
+            typer.echo(line)
     if not result.report.ok:
         raise GcfError(f"verification failed: onnxruntime and torch differ by more than the "
                        f"tolerance (see above); {out} was written but must not be shipped")
+    if int8 is not None and int8.problem:
+        raise GcfError(f"int8 verification failed: {int8.problem}; {out} and "
+                       f"{result.int8_path} were written but must not be shipped")
 
 
 def calibration_command(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),

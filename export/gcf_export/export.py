@@ -36,7 +36,7 @@ class ExportResult:
     calibration: CalibrationReport  # the temperature in the graph, before/after metrics
     calibration_path: Path  # where `calibration` was written as JSON
     int8_path: Path | None = None
-    int8_accuracy: dict | None = None
+    int8_accuracy: int8.Int8Report | None = None  # the twin's checks against the fp32 file
 
 
 def metadata_for(ckpt: Checkpoint, top_k: int, n_max: int, with_attention: bool,
@@ -45,7 +45,7 @@ def metadata_for(ckpt: Checkpoint, top_k: int, n_max: int, with_attention: bool,
     return ModelMetadata.for_spec(
         replace(ckpt.spec, n_max=n_max), k_modes=ckpt.config.model.k_modes, top_k=top_k,
         variant=ckpt.config.model.variant, data=ckpt.config.data.name,
-        agent_type=ckpt.config.data.resolved_agent_type,
+        agent_type=ckpt.config.data.resolved_agent_type, license=ckpt.config.data.resolved_license,
         package_version=__version__, checkpoint_sha256=ckpt.sha256,
         with_attention=with_attention, temperature=temperature,
         val_metrics={k: float(v) for k, v in ckpt.val_metrics.items()})
@@ -69,17 +69,17 @@ def validation_scenes(ckpt: Checkpoint, n_max: int) -> tuple[NormalizedScenes, N
 def write_exports(model: GContextFormer, metadata: ModelMetadata, out: Path, opset: int,
                   quantize: str | None = None,
                   calibration: NormalizedScenes | None = None) -> Path | None:
-    """The fused fp32 graph at ``out`` and, with ``quantize``, its int8 twin beside it (static
-    int8 needs ``calibration`` scenes); returns the twin's path."""
+    """The fused fp32 graph at ``out`` and, with ``quantize`` (an `int8.METHODS` value), its
+    int8 twin beside it (static int8 needs ``calibration`` scenes); returns the twin's path."""
     traced = trace_to_onnx(InferenceGraph(model, metadata.top_k, metadata.with_attention), opset)
     proto = fuse(traced)
     attach_metadata(proto, metadata)
     write_model(proto, out)
-    if quantize == int8.DYNAMIC:
+    if quantize is None:
+        return None
+    if int8.method_of(quantize) == int8.DYNAMIC:
         return int8.quantize_dynamic_twin(fuse(traced, gemm=False), out, metadata)
-    if quantize == int8.STATIC:
-        return int8.quantize_static_twin(out, metadata, calibration)
-    return None
+    return int8.quantize_static_twin(out, metadata, calibration)
 
 
 def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int | None = None,
@@ -93,8 +93,7 @@ def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int 
     n_max = n_max or ckpt.spec.n_max
     if n_max < (2 if ckpt.spec.target_as_neighbor else 1):
         raise GcfError(f"--n-max {n_max} leaves no neighbour slot")
-    if quantize not in (None, *int8.METHODS):
-        raise GcfError(f"--quantize {quantize!r}: use one of {', '.join(int8.METHODS)}")
+    method = None if quantize is None else int8.method_of(quantize)
     check_writable(out)
     model = ckpt.model.eval()
     model.spec = replace(ckpt.spec, n_max=n_max)  # the padded width the graph is traced with
@@ -106,5 +105,5 @@ def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int 
                     val, n_max, top_k)  # the session, and its arena, go before the int8 check
     result = ExportResult(out, metadata, report, calibration, calibration.write(out))
     if twin is not None:
-        result.int8_path, result.int8_accuracy = twin, int8.compare(out, twin, val)
+        result.int8_path, result.int8_accuracy = twin, int8.compare(out, twin, val, method)
     return result

@@ -1,16 +1,30 @@
-"""int8 twins of an fp32 export and their accuracy change.
+"""int8 twins of an fp32 export, and how they answer against it.
 
 Two methods (``gcf export --quantize``), both onnxruntime's:
-- ``int8``: dynamic quantization, int8 weights and activation scales computed per batch at run
-  time, so a scene's output depends slightly on its batch-mates;
-- ``int8-static``: QDQ with activation scales calibrated once on validation scenes of the
-  checkpoint's own data, so a scene's output is the same whatever its batch-mates.
+- ``int8``, the default (``int8-static``, its former name, is accepted too): QDQ, int8 weights
+  per channel and uint8 activations whose scales are calibrated once on validation scenes of the
+  checkpoint's own data, so that a scene's output does not depend on its batch-mates; metadata
+  ``precision`` "int8-static";
+- ``int8-dynamic``: int8 weights and activation scales computed per batch at run time, so that a
+  scene's output depends on its batch-mates (the first shipped highway twin moved a scene by
+  20 m); for offline batches only; ``precision`` "int8", the value those twins carry.
+
+The layers left in fp32 (`KEEP_FP32`, `fp32_nodes`) come from a per-layer analysis of the shipped
+models' static twins: each layer group kept in fp32 in turn, against the share of 2,048
+validation scenes whose top mode ends within 0.5 m of fp32's top mode. Mode selection is the
+score head's ranking of the encoder's mode features, so near-tied modes flip on small encoder
+errors; the decoder's layers moved no top mode.
+
+`compare` is the twin's part of the export's verification, as `gcf export` prints it: accuracy,
+top-mode agreement with fp32, batch independence of both files and the speed-up.
 """
 from __future__ import annotations
 
+import re
 import tempfile
+import time
 from collections.abc import Iterator
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -19,16 +33,33 @@ import onnxruntime as ort
 from onnxruntime.quantization import (CalibrationDataReader, CalibrationMethod, QuantFormat,
                                       QuantType, quantize_dynamic, quantize_static)
 
+from gcf_export.verify import (BATCH_TOLERANCE, BatchReport, batch_independence, session,
+                               top_mode_distance)
 from gcf_export.writer import attach_metadata, write_model
 from gcf_rt.contract import PROBABILITIES, TRAJECTORIES, ModelMetadata, model_feed
+from gcf_rt.errors import GcfError
 from gcf_rt.scene import NormalizedScenes
 from gcf_train.inference import INFERENCE_BATCH
 from gcf_train.metrics import MinADE, MinFDE, results, update_all
 
-DYNAMIC, STATIC = "int8", "int8-static"
-METHODS = (DYNAMIC, STATIC)
+STATIC, DYNAMIC = "int8", "int8-dynamic"
+ALIASES = {"int8-static": STATIC}
+METHODS = (STATIC, DYNAMIC, *ALIASES)
+# The metadata `precision` of each twin; the runtimes' tests read "int8" as dynamic.
+PRECISION = {STATIC: "int8-static", DYNAMIC: "int8"}
 # Scenes per calibration batch: the calibrator keeps every batch's activations in memory.
 CALIBRATION_BATCH = 64
+# A top mode "agrees" with fp32's when their end points are this close (metres).
+AGREEMENT_RADIUS = 0.5
+# (batch size, timed runs of each file) for the speed-up; the median run counts.
+TIMED_RUNS = ((1, 200), (64, 20))
+
+
+def method_of(quantize: str) -> str:
+    """The method a ``--quantize`` value names."""
+    if quantize not in METHODS:
+        raise GcfError(f"--quantize {quantize!r}: use one of {', '.join(METHODS)}")
+    return ALIASES.get(quantize, quantize)
 
 
 def int8_path(fp32_path: Path) -> Path:
@@ -36,18 +67,22 @@ def int8_path(fp32_path: Path) -> Path:
     return fp32_path.with_name(f"{fp32_path.stem}.int8.onnx")
 
 
-# Layers kept in fp32: the input embeddings and the output heads map metres and scores directly,
-# and int8 there cost the shipped synth model +2.8 % validation minFDE (+0.3 % without them).
-KEEP_FP32 = ("mode_embedding", "neighbor_embedding", "classifier", "regressor")
+# Layers kept in fp32 (node names carry the torch module path). The input embeddings and the
+# output heads map metres and scores directly. The analysis added the first encoder layer's value
+# projection of the mode tokens (highway: 89 -> 96 % of top modes within 0.5 m) and the encoder
+# layers' attention output projections (pedestrian: 96 -> 98 %).
+KEEP_FP32 = re.compile(r"/(mode_embedding|neighbor_embedding|classifier|regressor"
+                       r"|encoder\.0/value|encoder\.\d+/out)/")
 
 
 def fp32_nodes(proto: onnx.ModelProto) -> list[str]:
     """MatMul/Gemm nodes to leave unquantized: those of `KEEP_FP32`, and products of two
-    activations (attention scores and weighted values), whose dynamic scales are per batch."""
+    activations (attention scores and weighted values), whose dynamic scales are per batch and
+    whose static ones cost top-mode agreement (highway 97 -> 96 %)."""
     constants = {i.name for i in proto.graph.initializer} | {
         o for n in proto.graph.node if n.op_type == "Constant" for o in n.output}
     return [n.name for n in proto.graph.node if n.op_type in ("MatMul", "Gemm") and (
-        any(f"/{layer}/" in n.name for layer in KEEP_FP32) or n.input[1] not in constants)]
+        KEEP_FP32.search(n.name) or n.input[1] not in constants)]
 
 
 def quantize_dynamic_twin(unfused: onnx.ModelProto, fp32_path: Path,
@@ -82,11 +117,14 @@ class _Scenes(CalibrationDataReader):
 
 def quantize_static_twin(fp32_path: Path, metadata: ModelMetadata,
                          calibration: NormalizedScenes) -> Path:
-    """QDQ int8 (uint8 activations, per-channel int8 weights) for the weight MatMul/Gemm layers,
-    activation ranges calibrated on ``calibration``; written beside the fp32 file.
+    """QDQ int8 (uint8 activations, per-channel int8 weights) for the weight MatMul/Gemm layers
+    but `fp32_nodes`, activation ranges calibrated on ``calibration``; written beside the fp32
+    file.
 
     The ranges are the 99.999th percentiles: min/max ranges cost the shipped synth model +0.9 %
-    validation minFDE, percentiles +0.1 %.
+    validation minFDE, percentiles +0.1 %. The layers' outputs stay fp32 (QGemm writes float):
+    requantizing them to uint8 moved top modes (pedestrian: 94 -> 95 % within 0.5 m, before the
+    `KEEP_FP32` additions) and cost a Quantize/Dequantize pair per layer.
     """
     with tempfile.TemporaryDirectory() as tmp:
         raw = Path(tmp) / "int8.onnx"
@@ -94,34 +132,132 @@ def quantize_static_twin(fp32_path: Path, metadata: ModelMetadata,
                         quant_format=QuantFormat.QDQ, op_types_to_quantize=["MatMul", "Gemm"],
                         per_channel=True, activation_type=QuantType.QUInt8,
                         weight_type=QuantType.QInt8, calibrate_method=CalibrationMethod.Percentile,
-                        nodes_to_exclude=fp32_nodes(onnx.load(str(fp32_path))))
+                        nodes_to_exclude=fp32_nodes(onnx.load(str(fp32_path))),
+                        extra_options={"OpTypesToExcludeOutputQuantization": ["MatMul", "Gemm"]})
         return _write_twin(raw, metadata, STATIC, int8_path(fp32_path))
 
 
 def _write_twin(raw: Path, metadata: ModelMetadata, method: str, out: Path) -> Path:
     proto = onnx.load(str(raw))
-    attach_metadata(proto, replace(metadata, precision=method))
+    attach_metadata(proto, replace(metadata, precision=PRECISION[method]))
     write_model(proto, out)
     return out
 
 
-def accuracy(path: Path, val: NormalizedScenes) -> dict[str, float]:
-    """minADE/minFDE of an ONNX file on validation scenes (target frame = metres), run in batches
-    of `INFERENCE_BATCH` so that the session's arena stays that batch's size."""
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    metrics = {"minADE": MinADE(), "minFDE": MinFDE()}
+@dataclass
+class Int8Report:
+    """How an int8 twin answers against its fp32 file, on the export's validation scenes."""
+    method: str
+    scenes: int
+    fp32_bytes: int
+    int8_bytes: int
+    fp32: dict[str, float]  # minADE, minFDE
+    int8: dict[str, float]
+    within: float  # share of scenes whose top mode ends within AGREEMENT_RADIUS of fp32's
+    p95: float  # metres between the two top modes' end points
+    p99: float
+    # A scene alone against among others: each file as onnxruntime runs it, and the twin's graph
+    # with the optimizations off, where float noise cannot flip an int8 rounding.
+    fp32_batch: BatchReport
+    int8_batch: BatchReport
+    int8_graph_batch: BatchReport
+    speedup: dict[int, float]  # batch size -> fp32's median run time over the twin's
+
+    @property
+    def minfde_change(self) -> float:
+        return (self.int8["minFDE"] - self.fp32["minFDE"]) / self.fp32["minFDE"]
+
+    @property
+    def problem(self) -> str | None:
+        """Why the files must not ship, else None. The dynamic method depends on batch-mates by
+        design: that is reported (`lines`), not failed."""
+        if not self.fp32_batch.ok:
+            return f"the fp32 model's {_moves(self.fp32_batch)}"
+        if not self.int8_graph_batch.ok and self.method != DYNAMIC:
+            return f"the int8 twin's {_moves(self.int8_graph_batch)}"
+        return None
+
+    def lines(self) -> list[str]:
+        dynamic = self.method == DYNAMIC
+        graph_note = ("; dynamic int8 scales activations per batch: an agent's prediction depends "
+                      "on its batch-mates") if dynamic and not self.int8_graph_batch.ok else ""
+        run_note = "" if dynamic or self.int8_batch.ok else \
+            "; float noise of the optimized kernels flipped int8 roundings"
+        speedups = ", ".join(f"{s:.2f}x at batch {b}" for b, s in self.speedup.items())
+        runs = " / ".join(str(n) for _, n in TIMED_RUNS)
+        return [
+            (f"int8 ({'dynamic' if dynamic else 'static QDQ'}): {self.int8_bytes / 1e6:.2f} MB vs "
+             f"{self.fp32_bytes / 1e6:.2f} MB; validation minADE {self.fp32['minADE']:.4f} -> "
+             f"{self.int8['minADE']:.4f}, minFDE {self.fp32['minFDE']:.4f} -> "
+             f"{self.int8['minFDE']:.4f} ({self.minfde_change:+.2%}) on {self.scenes} scenes"),
+            (f"int8 top mode vs fp32's: {self.within:.1%} of scenes end within "
+             f"{AGREEMENT_RADIUS:g} m; end-point distance p95 {self.p95:.2f} m, "
+             f"p99 {self.p99:.2f} m"),
+            _batch_line("FAIL", "fp32 as run", self.fp32_batch),
+            _batch_line("WARN" if dynamic else "FAIL", "int8 graph (optimizations off)",
+                        self.int8_graph_batch) + graph_note,
+            _batch_line("WARN" if dynamic else "note", "int8 as run", self.int8_batch) + run_note,
+            (f"int8 speed-up over fp32: {speedups} (onnxruntime, 1 intra-op thread, median of "
+             f"{runs} runs; indicative only when other work shares the CPU)")]
+
+
+def _moves(check: BatchReport) -> str:
+    return (f"prediction of a scene changes with its batch-mates (by up to "
+            f"{check.max_traj_diff:.2g} m for {check.moved} of {check.scenes} scenes, top mode "
+            f"changed for {check.top_mode_changes})")
+
+
+def _batch_line(mark: str, what: str, check: BatchReport) -> str:
+    """One check's line; ``mark`` is its prefix where it is not ok."""
+    return (f"{'ok  ' if check.ok else mark} scene alone vs in a batch of {check.scenes}, {what}: "
+            f"max|dtraj| {check.max_traj_diff:.2e} m, {check.moved} scenes moved > "
+            f"{BATCH_TOLERANCE:g} m, top mode changed for {check.top_mode_changes}")
+
+
+def predictions(model: ort.InferenceSession,
+                val: NormalizedScenes) -> tuple[np.ndarray, np.ndarray]:
+    """Trajectories and probabilities of every scene, in batches of `INFERENCE_BATCH` so that
+    the session's arena stays that batch's size."""
     feed = model_feed(val)
-    for lo in range(0, len(val.target_obs), INFERENCE_BATCH):
-        batch = {name: array[lo:lo + INFERENCE_BATCH] for name, array in feed.items()}
-        traj, prob = session.run([TRAJECTORIES, PROBABILITIES], batch)
-        update_all(metrics, traj, prob, val.target_future[lo:lo + INFERENCE_BATCH])
+    outputs = [model.run([TRAJECTORIES, PROBABILITIES],
+                           {name: array[lo:lo + INFERENCE_BATCH] for name, array in feed.items()})
+               for lo in range(0, len(val.target_obs), INFERENCE_BATCH)]
+    return np.concatenate([o[0] for o in outputs]), np.concatenate([o[1] for o in outputs])
+
+
+def accuracy(outputs: tuple[np.ndarray, np.ndarray], val: NormalizedScenes) -> dict[str, float]:
+    """minADE/minFDE (target frame = metres) of a model's ``predictions``."""
+    metrics = {"minADE": MinADE(), "minFDE": MinFDE()}
+    update_all(metrics, *outputs, val.target_future)
     return results(metrics)
 
 
-def compare(fp32: Path, int8: Path, val: NormalizedScenes) -> dict[str, float]:
-    a, b = accuracy(fp32, val), accuracy(int8, val)
-    return {"fp32_minADE": a["minADE"], "fp32_minFDE": a["minFDE"], "int8_minADE": b["minADE"],
-            "int8_minFDE": b["minFDE"],
-            "minFDE_change": (b["minFDE"] - a["minFDE"]) / a["minFDE"],
-            "fp32_bytes": fp32.stat().st_size, "int8_bytes": int8.stat().st_size,
-            "scenes": int(np.asarray(val.target_obs).shape[0])}
+def speedups(fp32: ort.InferenceSession, int8: ort.InferenceSession,
+             val: NormalizedScenes) -> dict[int, float]:
+    """fp32's median run time over the twin's at each `TIMED_RUNS` batch size; the two run in
+    turn, so that a load that comes and goes weighs on both."""
+    speedup = {}
+    for batch, runs in TIMED_RUNS:
+        feed = {name: array[:batch] for name, array in model_feed(val).items()}
+        times = np.zeros((runs + 2, 2))  # the first two runs warm the arenas
+        for run in range(runs + 2):
+            for column, model in enumerate((fp32, int8)):
+                start = time.perf_counter()
+                model.run(None, feed)
+                times[run, column] = time.perf_counter() - start
+        fp32_time, int8_time = np.median(times[2:], axis=0)
+        speedup[batch] = float(fp32_time / int8_time)
+    return speedup
+
+
+def compare(fp32: Path, int8: Path, val: NormalizedScenes, method: str) -> Int8Report:
+    reference, twin = session(fp32), session(int8)
+    outputs = predictions(reference, val), predictions(twin, val)
+    distance = top_mode_distance(outputs[0][0], outputs[1][0])
+    return Int8Report(
+        method, len(val.target_obs), fp32.stat().st_size, int8.stat().st_size,
+        accuracy(outputs[0], val), accuracy(outputs[1], val),
+        float(np.mean(distance <= AGREEMENT_RADIUS)), float(np.percentile(distance, 95)),
+        float(np.percentile(distance, 99)), batch_independence(reference, val),
+        batch_independence(twin, val), batch_independence(session(int8, optimized=False), val),
+        speedups(reference, twin, val))

@@ -1,19 +1,27 @@
-"""Built-in verification of an export: onnxruntime against the torch model it came from."""
+"""Built-in verification of an export: onnxruntime against the torch model it came from, and the
+checks an int8 twin answers to (a scene alone against inside a batch, top mode against fp32's)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
 import torch
 
-from gcf_rt.contract import INPUT_NAMES, OUTPUT_NAMES
+from gcf_rt.contract import INPUT_NAMES, MODE_INDICES, OUTPUT_NAMES, TRAJECTORIES, model_feed
 from gcf_rt.scene import NormalizedScenes
+from gcf_train.metrics.base import displacement
 from gcf_train.model import GContextFormer
 
 TOLERANCE = 1e-4
 # Two modes whose probabilities differ by less than this may swap places around the top-k cut.
 TIE = 1e-5
+# A scene predicted alone and inside a batch may differ by float noise only (metres): kernels
+# block a batch differently; per-batch quantization scales move it by metres.
+BATCH_TOLERANCE = 1e-3
+# Each scene of one batch of this many validation scenes is also predicted alone.
+BATCH_SCENES = 64
 
 
 @dataclass
@@ -106,3 +114,47 @@ def verify(model: GContextFormer, session: ort.InferenceSession, val: Normalized
             report.cases.append(_compare(name, (traj.numpy(), prob.numpy(), idx.numpy()),
                                          ort_out, top_k))
     return report
+
+
+def session(path: Path, optimized: bool = True) -> ort.InferenceSession:
+    """One intra-op thread (comparable timings, no oversubscribed cores); ``optimized=False``
+    turns onnxruntime's graph rewrites off, so that its kernels compute a scene the same
+    whatever the batch: what is left is the graph's own dependence on batch-mates."""
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    if not optimized:
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+
+@dataclass
+class BatchReport:
+    """Each scene of one batch of validation scenes predicted alone (batch 1) against inside it."""
+    scenes: int
+    moved: int  # scenes whose trajectories differ by more than BATCH_TOLERANCE
+    max_traj_diff: float  # metres, over every scene, output mode and step
+    top_mode_changes: int  # scenes whose top mode alone is another one
+
+    @property
+    def ok(self) -> bool:
+        return self.moved == 0 and self.top_mode_changes == 0
+
+
+def batch_independence(session: ort.InferenceSession, val: NormalizedScenes) -> BatchReport:
+    feed = model_feed(val)
+    size = min(BATCH_SCENES, len(val.target_obs))
+    batch = {name: array[:size] for name, array in feed.items()}
+    together, together_modes = session.run([TRAJECTORIES, MODE_INDICES], batch)
+    diffs, changes = np.zeros(size), 0
+    for row in range(size):
+        alone, modes = session.run([TRAJECTORIES, MODE_INDICES],
+                                   {name: array[row:row + 1] for name, array in batch.items()})
+        diffs[row] = np.abs(alone[0] - together[row]).max()
+        changes += int(modes[0, 0] != together_modes[row, 0])
+    return BatchReport(size, int((diffs > BATCH_TOLERANCE).sum()), float(diffs.max()), changes)
+
+
+def top_mode_distance(reference: np.ndarray, trajectories: np.ndarray) -> np.ndarray:
+    """Per scene [B], metres between the end points of the top modes (the first: the outputs are
+    sorted by probability) of two models' trajectories [B, k, T, 2]."""
+    return displacement(trajectories[:, :1, -1:], reference[:, 0, -1:])[:, 0, 0]

@@ -10,6 +10,7 @@ import onnx
 import torch
 
 from gcf_export.graph import InferenceGraph, example_inputs
+from gcf_rt.atomic import atomic_path
 from gcf_rt.contract import INPUT_NAMES, OUTPUT_NAMES, ModelMetadata
 from gcf_rt.errors import GcfError
 
@@ -48,26 +49,10 @@ def check_writable(out: Path) -> None:
         raise GcfError("output is not writable", path=str(out))
 
 
-def _umask() -> int:
-    mask = os.umask(0)  # reading the umask means setting it; put it straight back
-    os.umask(mask)
-    return mask
-
-
 def write_model(proto: onnx.ModelProto, out: Path) -> None:
-    """Check the graph fully, then write a single self-contained file via a temporary rename."""
+    """Check the graph fully, then write a single self-contained file, renamed into place."""
     onnx.checker.check_model(proto, full_check=True)
     out = Path(out)
     check_writable(out)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    except OSError as err:
-        raise GcfError(f"cannot write here: {err.strerror}", path=str(out)) from None
-    os.close(fd)
-    try:
-        onnx.save_model(proto, tmp, save_as_external_data=False)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; a model is for others to read
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_path(out) as temp:
+        onnx.save_model(proto, str(temp), save_as_external_data=False)

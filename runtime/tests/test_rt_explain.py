@@ -32,8 +32,8 @@ def attention_model_path() -> Path:
     override = os.environ.get("GCF_RT_TEST_ATTENTION_MODEL")
     path = Path(override) if override else registered(DEFAULT_MODEL).path(Twin.ATTENTION)
     if not path.is_file():
-        pytest.skip(f"{path} is missing: make it with `gcf export --ckpt models/gcf_synth.pt "
-                    f"--with-attention --out {path}` (or set GCF_RT_TEST_ATTENTION_MODEL)")
+        pytest.skip(f"{path} is missing: make it with `scripts/ship_model.sh {DEFAULT_MODEL}` "
+                    "(or set GCF_RT_TEST_ATTENTION_MODEL)")
     return path
 
 

@@ -181,15 +181,36 @@ def test_off_grid_time_is_refused(predictor, sample_window):
     (lambda props: {}, "is missing"),
     (lambda props: {k: v for k, v in props.items() if k != "gcf.dt"}, "'gcf.dt' is missing"),
     (lambda props: {**props, "gcf.convention_version": "99"}, "convention"),
-    (lambda props: {**props, "gcf.schema_version": "1"}, "schema 1 is not the supported 2"),
-    (lambda props: {k: v for k, v in props.items() if k != "gcf.temperature"},
-     "'gcf.temperature' is missing"),
-], ids=["no-metadata", "missing-key", "other-convention", "other-schema", "no-temperature"])
+    (lambda props: {**props, "gcf.schema_version": "4"},
+     r"schema 4 is outside the schemas this runtime reads \(1 to 3\)"),
+    (lambda props: {**props, "gcf.schema_version": "0"}, "schema 0 is outside"),
+    (lambda props: {k: v for k, v in props.items() if k != "gcf.temperature"}
+     | {"gcf.schema_version": "2"}, "'gcf.temperature' is missing"),
+    (lambda props: {k: v for k, v in props.items() if k != "gcf.license"}
+     | {"gcf.schema_version": "3"}, "'gcf.license' is missing"),
+], ids=["no-metadata", "missing-key", "other-convention", "newer-schema", "schema-0",
+        "no-temperature", "no-license"])
 def test_models_without_gcf_metadata_are_refused(model_path, tmp_path, edit, message):
     bad = copy_with_metadata(model_path, tmp_path / "bad.onnx", edit(model_props(model_path)))
     with pytest.raises(GcfError, match=message) as err:
         Predictor(bad)
     assert err.value.path == str(bad)
+
+
+@pytest.mark.parametrize("schema, dropped, defaults", [
+    (2, ["license"], {"license": "unspecified"}),
+    (1, ["agent_type", "temperature", "license"],
+     {"agent_type": "unknown", "temperature": 1.0, "license": "unspecified"}),
+], ids=["schema-2", "schema-1"])
+def test_older_schemas_read_with_the_defaults_of_later_keys(model_path, schema, dropped,
+                                                            defaults):
+    """The compatibility rule: every schema from 1 up to the runtime's is read; a key added
+    later is optional in an older model and takes its default."""
+    props = {k: v for k, v in model_props(model_path).items()
+             if k.removeprefix("gcf.") not in dropped} | {"gcf.schema_version": str(schema)}
+    metadata = ModelMetadata.from_props(props, "old.onnx")
+    assert {key: getattr(metadata, key) for key in defaults} == defaults
+    assert metadata.schema_version == schema
 
 
 @pytest.mark.parametrize("edit, message", [
@@ -237,7 +258,7 @@ def test_unavailable_provider_falls_back_with_a_log(model_path, caplog):
 def test_batched_selection_equals_one_target_at_a_time(predictor):
     """The vectorised plain-array path chooses, pads and drops exactly as `select_neighbors`
     and `assemble` do for each target alone: over the cap, on ties, at the radius, masked."""
-    from gcf_rt.arrays import scenes_from_arrays
+    from gcf_rt.scene import scenes_from_arrays
     from gcf_rt.scene import assemble, select_neighbors
 
     spec = predictor.metadata.spec

@@ -19,7 +19,7 @@ HIGHWAY = registered("highway")
 @pytest.fixture
 def ghost(monkeypatch) -> RegisteredModel:
     """A registered name whose files are not installed (as pedestrian is until it ships)."""
-    entry = RegisteredModel("ghost", "gcf_ghost_not_shipped")
+    entry = RegisteredModel("ghost", "gcf_ghost_not_shipped", "synth")
     monkeypatch.setattr(registry, "REGISTRY", (*registry.REGISTRY, entry))
     return entry
 
@@ -92,7 +92,7 @@ def test_models_command_shows_metadata_facts():
     assert done.returncode == 0, done.stderr
     header, *rows = done.stdout.splitlines()
     assert header.split() == ["name", "agents", "data", "precision", "dt", "horizon", "validation",
-                              "size"]
+                              "size", "licence"]
     highway = next(row for row in rows if row.split()[0] == "highway")
     meta = read_metadata(HIGHWAY.path())
     assert highway.split()[1:3] == [meta.agent_type, meta.data] == ["vehicle", "synth/mixed"]

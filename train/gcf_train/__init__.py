@@ -1,2 +1,4 @@
 """gcf: GContextFormer training (torch). The scene contract itself lives in `gcf_rt`."""
-__version__ = "0.1.0"
+from gcf_rt.version import __version__
+
+__all__ = ["__version__"]

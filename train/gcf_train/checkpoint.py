@@ -2,13 +2,13 @@
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from gcf_rt.atomic import atomic_path
 from gcf_rt.errors import GcfError
 from gcf_rt.normalize import CONVENTION, CONVENTION_VERSION, STATIONARY_EPS
 from gcf_rt.spec import SceneSpec
@@ -41,13 +41,20 @@ def convention() -> dict[str, Any]:
 
 def save_checkpoint(path: Path, model: GContextFormer, config: RunConfig, epoch: int,
                     val_metrics: dict[str, float], extra: dict[str, Any] | None = None) -> None:
-    """Write then rename, so that a crash never leaves a truncated checkpoint behind."""
+    """Written through `atomic_path`, so that a crash never leaves a truncated checkpoint."""
     payload = {"schema": SCHEMA, "package_version": __version__, "config": config.to_dict(),
                "convention": convention(), "model": model.state_dict(), "epoch": epoch,
                "val_metrics": val_metrics, **(extra or {})}
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as temp:
+        torch.save(payload, temp)
+
+
+def _release(version: object) -> tuple[int, ...]:
+    """``"0.2.0"`` -> (0, 2, 0); anything unreadable sorts as the oldest."""
+    try:
+        return tuple(int(part) for part in str(version).split("."))
+    except ValueError:
+        return (0,)
 
 
 def load_checkpoint(path: str | Path) -> Checkpoint:
@@ -69,9 +76,11 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     if not isinstance(raw, dict) or raw.get("schema") != SCHEMA:
         raise GcfError(f"checkpoint schema {raw.get('schema') if isinstance(raw, dict) else '?'}"
                        f" is not the supported {SCHEMA}", path=str(path))
-    if raw.get("package_version") != __version__:
-        raise GcfError(f"checkpoint is from gcf {raw.get('package_version')}, this is gcf "
-                       f"{__version__}", path=str(path))
+    if _release(raw.get("package_version")) > _release(__version__):
+        # an older gcf's checkpoint is read through `upgrade_saved`; a newer one may hold keys
+        # or layers this version does not know
+        raise GcfError(f"checkpoint is from gcf {raw.get('package_version')}, newer than this "
+                       f"gcf {__version__}; upgrade gcf", path=str(path))
     if raw.get("convention") != convention():
         raise GcfError(f"checkpoint convention {raw.get('convention')} differs from "
                        f"{convention()}", path=str(path))

@@ -1,47 +1,30 @@
-"""The ``gcf`` command line: data, train, eval and export."""
+"""The training commands of the ``gcf`` command line (`gcf_cli` assembles it): train, eval and
+data synth. Each is a plain function whose parameters are its options."""
 from __future__ import annotations
 
-import functools
 import json
 import os
 import sys
 from pathlib import Path
-from typing import Callable, List, Optional
+from typing import List, Optional
 
 import typer
 
+from gcf_rt.atomic import AtomicFile
 from gcf_rt.contract import VARIANTS
 from gcf_rt.errors import GcfError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="GContextFormer: train, evaluate and export trajectory predictors.")
-data_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Data tools.")
-app.add_typer(data_app, name="data")
 
-
-def clean_errors(command: Callable) -> Callable:
-    """Bad input ends in one line on stderr and exit code 2, never a traceback."""
-
-    @functools.wraps(command)
-    def wrapper(*args, **kwargs):
-        try:
-            return command(*args, **kwargs)
-        except GcfError as err:
-            typer.echo(f"error: {err}", err=True)
-            raise typer.Exit(2) from None
-
-    return wrapper
-
-
-@app.command()
-@clean_errors
-def train(config: Path = typer.Option(..., "--config", "-c", help="TOML preset (configs/)."),
+def train(config: str = typer.Option(..., "--config", "-c", help="A shipped preset's name "
+                                     "(synth, pedestrian, ...) or a TOML file."),
           out: Path = typer.Option(..., "--out", "-o", help="Run directory for checkpoints."),
           overrides: List[str] = typer.Option([], "--set", help="Override: section.key=value."),
           variant: Optional[str] = typer.Option(None, help=f"{' | '.join(VARIANTS)}."),
           resume: bool = typer.Option(False, help="Continue from OUT/last.pt."),
-          init: Optional[Path] = typer.Option(None, help="Warm start: a new run from this "
-                                              "checkpoint's weights and motion modes."),
+          init: Optional[str] = typer.Option(None, help="Warm start: a new run from the "
+                                             "weights and motion modes of this checkpoint, or "
+                                             "of a shipped model by name (highway, "
+                                             "pedestrian)."),
           progress: bool = typer.Option(True, help="Show the progress bar."),
           nproc: int = typer.Option(1, help="Processes on this machine (wraps torchrun)."),
           dist_backend: str = typer.Option("auto", help="auto (nccl on GPU, else gloo) | gloo "
@@ -56,11 +39,39 @@ def train(config: Path = typer.Option(..., "--config", "-c", help="TOML preset (
     cfg = load_config(config, overrides, variant)
     if nproc > 1:
         raise typer.Exit(_torchrun(nproc))
-    best = run_training(cfg, out, resume=resume, init=init, show_progress=progress,
+    best = run_training(cfg, out, resume=resume, init=_checkpoint(init),
+                        show_progress=progress,
                         backend=dist_backend)
     if os.environ.get("RANK", "0") == "0":
-            typer.echo(f"best validation: minADE {best['minADE']:.4f}  minFDE "
+        typer.echo(f"best validation: minADE {best['minADE']:.4f}  minFDE "
                    f"{best['minFDE']:.4f}  -> {out / 'best.pt'}")
+        if init is not None:
+            typer.echo(_against_pretrained(out, best, init))
+
+
+def _against_pretrained(out: Path, best: dict[str, float], init: str) -> str:
+    """Whether fine-tuning beat the pretrained model on validation minFDE, and which to keep."""
+    from gcf_train.train import PRETRAINED_SCORE
+
+    score = out / PRETRAINED_SCORE
+    if not score.is_file():  # a run warm-started before gcf scored the pretrained model
+        return f"no {score}: the pretrained model was not scored on this run's validation split"
+    ours, theirs = best["minFDE"], json.loads(score.read_text())["val"]["minFDE"]
+    change = f"{(ours - theirs) / theirs * 100:+.1f} %"
+    if ours < theirs:
+        return (f"fine-tuning beat the pretrained model: validation minFDE {ours:.3f} against "
+                f"{theirs:.3f} ({change})")
+    return (f"fine-tuning did not beat the pretrained model (validation minFDE {ours:.3f} "
+            f"against {theirs:.3f}, {change}): keep {init}, not {out / 'best.pt'}")
+
+
+def _checkpoint(value: str | None) -> Path | None:
+    """A checkpoint file, or a shipped model's name for its checkpoint."""
+    from gcf_train.shipped import checkpoint_path, is_shipped_name
+
+    if value is None:
+        return None
+    return checkpoint_path(value) if is_shipped_name(value) else Path(value)
 
 
 def _torchrun(nproc: int) -> int:
@@ -76,13 +87,12 @@ def _torchrun(nproc: int) -> int:
         if not skip:
             args.append(arg)
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone",
-           f"--nproc-per-node={nproc}", "-m", "gcf_train", *args]
+           f"--nproc-per-node={nproc}", "-m", "gcf_cli", *args]
     return subprocess.run(cmd).returncode
 
 
-@app.command("eval")
-@clean_errors
-def evaluate(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),
+def evaluate(ckpt: str = typer.Option(..., help="Checkpoint (best.pt), or a shipped model's "
+                                      "name (highway, pedestrian)."),
              data: Optional[str] = typer.Option(None, help="ETH/UCY scene, 'synth', or a CSV "
                                                 "path; default: the checkpoint's own data."),
              split: str = typer.Option("test", help="train | val | test."),
@@ -100,7 +110,7 @@ def evaluate(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),
 
     if split not in SPLITS:
         raise GcfError(f"--split {split!r} is not train, val or test")
-    checkpoint = load_checkpoint(ckpt)
+    checkpoint = load_checkpoint(_checkpoint(ckpt))
     checkpoint.model.set_temperature(temperature)
     result = run_eval(checkpoint, data, split, top_k)
     names = [k for k, v in result.items() if isinstance(v, dict)]
@@ -112,11 +122,10 @@ def evaluate(ckpt: Path = typer.Option(..., help="Checkpoint (best.pt)."),
         typer.echo(f"{name:8s}" + "".join(f"{result[name][m]:14.4f}" if m in result[name]
                                           else f"{'-':>14s}" for m in metrics))
     if json_out is not None:
-        json_out.write_text(json.dumps(result, indent=2) + "\n")
+        with AtomicFile(json_out) as stream:
+            stream.write(json.dumps(result, indent=2) + "\n")
 
 
-@data_app.command("synth")
-@clean_errors
 def synth(scenario: str = typer.Option("mixed", help="diverge | merge | mixed."),
           seed: int = typer.Option(0), duration: float = typer.Option(600.0, help="Seconds."),
           out: Path = typer.Option(..., help="CSV to write (t,agent_id,x,y; 10 Hz, metres).")
@@ -130,12 +139,3 @@ def synth(scenario: str = typer.Option("mixed", help="diverge | merge | mixed.")
     simulator.write_tracks_csv(table, out)
     typer.echo(f"{out}: {len(table)} rows, {len(table.agent_names)} vehicles", err=True)
 
-
-def _register_export() -> None:
-    from gcf_export.cli import calibration_command, export_command
-
-    app.command("export")(clean_errors(export_command))
-    app.command("calibration")(clean_errors(calibration_command))
-
-
-_register_export()

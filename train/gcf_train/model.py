@@ -1,6 +1,10 @@
 """GContextFormer: one model class whose encoder and decoder are config switches.
 
 Base = standard/standard (TUTR-style), G-MAE = mae/standard, G-HID = standard/hid, GCF = mae/hid.
+
+Mode pre-selection (``model.preselect = M``, a cost switch beyond the paper): a cheap scorer on the
+mode tokens of eq. (4) ranks all K modes and the encoder layers run on the best M only; the
+encoder's class score refines the cheap one. ``preselect = 0`` (M = K) is the paper's model.
 """
 from __future__ import annotations
 
@@ -39,6 +43,11 @@ class GContextFormer(nn.Module):
         # training by `gcf export`; not saved with the weights, so every checkpoint loads at 1.
         self.register_buffer("temperature", torch.ones(()), persistent=False)
         self.mode_embedding = nn.Linear(2 * (spec.t_obs + spec.t_pred), d)  # eq. (5)
+        self.kept_modes = config.preselect or config.k_modes
+        # The pre-selection scorer: one hidden layer on each mode token, K x d^2 multiply-adds,
+        # against the encoder's ~8 K d^2 per layer.
+        self.prescorer = (nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, 1))
+                          if self.kept_modes < config.k_modes else None)
         if config.encoder == "mae":
             layers = [MotionAwareEncoderLayer(d, h, f, p, config.mae_attention)
                       for _ in range(config.encoder_layers)]
@@ -57,17 +66,35 @@ class GContextFormer(nn.Module):
         self.classifier = nn.Linear(d, 1)  # eq. (20)
         self.regressor = nn.Linear(d, 2 * spec.t_pred)  # eq. (22): offsets from the mode
 
-    def encode(self, target_obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, list[dict]]:
-        """Mode tokens (eq. 4) -> encoded features C_en [B, K, d] and class scores [B, K]."""
+    def encode(self, target_obs: torch.Tensor, required: torch.Tensor | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, list[dict]]:
+        """Mode tokens (eq. 4) -> encoded features C_en of the kept modes [B, M, d], class scores
+        over all K modes [B, K] and the kept modes' indices [B, M] (None: all K, in order).
+
+        With pre-selection a kept mode's score is the cheap score plus the encoder's (eq. 20) and
+        a mode left out keeps its cheap score, so the soft-label loss over all K trains both;
+        ``required`` [B] (training: the mode closest to the ground truth) is always kept."""
         b, k = target_obs.shape[0], self.modes.shape[0]
         history = target_obs.reshape(b, 1, -1).expand(b, k, -1)
         modes = self.modes.reshape(1, k, -1).expand(b, k, -1)
         x = self.mode_embedding(torch.cat([history, modes], dim=-1))
+        kept = None
+        if self.prescorer is not None:
+            prior = self.prescorer(x).squeeze(-1)
+            kept = torch.topk(prior, self.kept_modes, dim=-1).indices
+            if required is not None:  # in place of the lowest kept one, where it is missing
+                present = (kept == required.unsqueeze(-1)).any(-1)
+                kept = torch.cat([kept[:, :-1], torch.where(present, kept[:, -1], required)
+                                  .unsqueeze(-1)], dim=-1)
+            x = _take(x, kept)
         maps = []
         for layer in self.encoder:
             x, layer_maps = layer(x)
             maps.append(layer_maps)
-        return x, self.classifier(x).squeeze(-1), maps
+        scores = self.classifier(x).squeeze(-1)
+        if kept is not None:
+            scores = prior.scatter_add(1, kept, scores)
+        return x, scores, kept, maps
 
     def decode(self, features: torch.Tensor, mode_index: torch.Tensor, neighbor_obs: torch.Tensor,
                neighbor_mask: torch.Tensor) -> tuple[torch.Tensor, list[dict]]:
@@ -89,25 +116,30 @@ class GContextFormer(nn.Module):
 
         Returns the trajectory [B, T_pred, 2] and the scores over all K modes [B, K].
         """
-        features, scores, _ = self.encode(target_obs)
+        features, scores, kept, _ = self.encode(target_obs, required=mode_index)
         index = mode_index.reshape(-1, 1)
-        chosen = torch.gather(features, 1, index.unsqueeze(-1).expand(-1, 1, features.shape[-1]))
-        trajectory, _ = self.decode(chosen, index, neighbor_obs, neighbor_mask)
+        position = index if kept is None else (kept == index).float().argmax(-1, keepdim=True)
+        trajectory, _ = self.decode(_take(features, position), index, neighbor_obs,
+                                    neighbor_mask)
         return trajectory[:, 0], scores
 
     def predict(self, target_obs: torch.Tensor, neighbor_obs: torch.Tensor,
                 neighbor_mask: torch.Tensor, top_k: int
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
-        """Inference: the top-k modes by score, decoded in parallel (section 2.4.1).
+        """Inference: the top-k modes by score, decoded in parallel (section 2.4.1); with
+        pre-selection, the top-k among the kept modes.
 
         Returns trajectories [B, k, T_pred, 2] sorted by probability, probabilities [B, k]
         (softmax over the kept eq. (20) scores divided by ``temperature``), mode indices [B, k],
         and the attention maps.
         """
-        features, scores, encoder_maps = self.encode(target_obs)
-        top_scores, index = torch.topk(scores, top_k, dim=-1)
-        chosen = torch.gather(features, 1, index.unsqueeze(-1).expand(-1, -1, features.shape[-1]))
-        trajectories, decoder_maps = self.decode(chosen, index, neighbor_obs, neighbor_mask)
+        features, scores, kept, encoder_maps = self.encode(target_obs)
+        if kept is not None:
+            scores = torch.gather(scores, 1, kept)
+        top_scores, position = torch.topk(scores, top_k, dim=-1)
+        index = position if kept is None else torch.gather(kept, 1, position)
+        trajectories, decoder_maps = self.decode(_take(features, position), index, neighbor_obs,
+                                                 neighbor_mask)
         maps = {attention_map_key(stack, i, name): m
                 for stack, layers in ((ENCODER, encoder_maps), (DECODER, decoder_maps))
                 for i, layer in enumerate(layers) for name, m in layer.items()}
@@ -119,3 +151,8 @@ class GContextFormer(nn.Module):
         if not (math.isfinite(temperature) and temperature > 0):
             raise GcfError(f"temperature {temperature} must be a positive number")
         self.temperature.fill_(temperature)
+
+
+def _take(tokens: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """The tokens [B, K, d] at ``index`` [B, M]: [B, M, d]."""
+    return torch.gather(tokens, 1, index.unsqueeze(-1).expand(-1, -1, tokens.shape[-1]))

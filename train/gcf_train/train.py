@@ -1,11 +1,13 @@
 """The training loop: Adam with a learning-rate schedule, scale augmentation, validation selection
-with early stopping, and atomic checkpoints.
+with early stopping, and atomic checkpoints. A warm start (``init``) first scores the pretrained
+model on the run's validation split.
 
 Runs as one process or as one rank of a torchrun world (see `distributed`); only rank 0 writes.
 """
 from __future__ import annotations
 
 import json
+import math
 import time
 from contextlib import nullcontext
 from dataclasses import dataclass
@@ -18,7 +20,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 
 from gcf_rt.errors import GcfError
 from gcf_rt.normalize import TargetFrame
-from gcf_rt.output import AtomicFile
+from gcf_rt.atomic import AtomicFile
 from gcf_rt.scene import Scenes, normalize
 from gcf_train import distributed as dist
 from gcf_train.checkpoint import load_checkpoint, save_checkpoint
@@ -115,6 +117,14 @@ class RunState:
                 and epoch - 1 - self.best_epoch >= patience)
 
 
+def patience_epochs(train: TrainConfig, steps_per_epoch: int) -> int:
+    """The early-stopping patience in epochs: ``patience``, stretched to span at least
+    ``patience_steps`` optimizer steps of ``steps_per_epoch`` (patience 0 stays 0: never stop)."""
+    if train.patience == 0:
+        return 0
+    return max(train.patience, math.ceil(train.patience_steps / max(steps_per_epoch, 1)))
+
+
 # What a warm start must share with its checkpoint: the fields that shape the weights or change
 # what they compute. Everything else (data, budget, recipe, dropout, top-k) is the new run's own.
 WEIGHT_FIELDS = ("encoder", "decoder", "d_model", "heads", "encoder_layers", "decoder_layers",
@@ -138,6 +148,23 @@ def warm_start(config: RunConfig, init: Path, device: torch.device) -> GContextF
     model = GContextFormer(config.model, config.scene, source.model.modes)
     model.load_state_dict(source.model.state_dict())
     return model.to(device)
+
+
+# The pretrained model's validation metrics, in the run folder of a warm start.
+PRETRAINED_SCORE = "pretrained.json"
+
+
+def _score_pretrained(state: RunState, val: Scenes, config: RunConfig, init: Path,
+                      out_dir: Path, world: dist.World) -> None:
+    """Before a warm start trains: the pretrained model on this run's validation split, scored
+    as every epoch is, so that fine-tuning can be judged against keeping it."""
+    score = validate(state.core, val, config.model.top_k, world)
+    if world.is_main:
+        with AtomicFile(out_dir / PRETRAINED_SCORE) as stream:
+            json.dump({"init": str(init), "val_scenes": len(val), "val": score}, stream,
+                      indent=1)
+        print(f"pretrained model on this run's validation split ({len(val)} scenes): minADE "
+              f"{score['minADE']:.4f}  minFDE {score['minFDE']:.4f}", flush=True)
 
 
 def _keep_logged_epochs(log: Path, epochs_done: int) -> None:
@@ -277,10 +304,19 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
                   f"{' or '.join(dist.NATIVE_BF16_FLAGS)}): autocast is emulated and slower "
                   "than fp32", flush=True)
     state = _start(config, out_dir, resume, init, train_scenes, world, device)
+    if init is not None and state.start_epoch == 0:  # a resumed warm start has its score
+        _score_pretrained(state, val_scenes, config, init, out_dir, world)
     model = dist.wrap(world, state.core, device)
     objective = GcfObjective(config.loss)
-    n_train, epochs, patience = len(train_scenes), config.train.epochs, config.train.patience
+    n_train, epochs = len(train_scenes), config.train.epochs
     sampler = dist.EpochSampler(n_train, config.train.batch_size, config.train.seed, world)
+    patience = patience_epochs(config.train, len(sampler))
+    if world.is_main and patience != config.train.patience:
+        # a run can stop only before an epoch that has patience + 1 epochs before it
+        budget = ": the budget ends first" if patience >= epochs - 1 else ""
+        print(f"early stopping: patience {config.train.patience} epochs of {len(sampler)} "
+              f"steps stretched to {patience} epochs (train.patience_steps="
+              f"{config.train.patience_steps}){budget}", flush=True)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                   TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
                   TimeRemainingColumn(), TextColumn("{task.fields[status]}"),

@@ -10,7 +10,12 @@
 
 namespace gcf {
 
-inline constexpr int kSchemaVersion = 2;  // 2: agent_type and temperature
+// Schemas this runtime reads: kMinSchemaVersion..kSchemaVersion (the one it writes is the last).
+// 2: agent_type and temperature; 3: license. A key added after schema 1 is optional in a model of
+// an older schema and then takes its default (agent_type "unknown", temperature 1.0, license
+// "unspecified"); in a model of a schema that has it, a missing key is refused.
+inline constexpr int kSchemaVersion = 3;
+inline constexpr int kMinSchemaVersion = 1;
 inline constexpr const char* kMetadataPrefix = "gcf.";
 
 struct ModelMetadata {
@@ -25,6 +30,7 @@ struct ModelMetadata {
     std::string variant;
     std::string data;
     std::string agent_type;  // "vehicle", "pedestrian", ... or "unknown"
+    std::string license;     // of the weights: "MIT", a research-only notice, ... or "unspecified"
     std::string package_version;
     std::string checkpoint_sha256;
     bool with_attention = false;
@@ -38,8 +44,10 @@ struct ModelMetadata {
 
     SceneSpec spec() const;
 
-    // Parse and check the entries; refuses missing keys, values that are not JSON of the right
-    // type, other schema or convention versions, a stationary_eps other than kStationaryEps,
+    // Parse and check the entries; refuses missing keys (those of its schema: gcf.schema_version
+    // is read first, and a model without it is taken as kSchemaVersion), values that are not
+    // JSON of the right type, a schema outside kMinSchemaVersion..kSchemaVersion, a convention
+    // other than kConvention v kConventionVersion, a stationary_eps other than kStationaryEps,
     // unknown variants, a temperature that is not a positive finite number and an invalid
     // scene spec. `source` names the model in messages.
     static ModelMetadata from_props(const std::map<std::string, std::string>& props,

@@ -3,7 +3,6 @@
 It also owns the scene contract that training and export reuse: `SceneSpec`, track loading and
 resampling, scene building and the reversible `TargetFrame`.
 """
-from gcf_rt.contract import ColumnMap
 from gcf_rt.errors import GcfError
 from gcf_rt.normalize import TargetFrame
 from gcf_rt.online import OnlinePredictor
@@ -11,9 +10,9 @@ from gcf_rt.predictor import Predictor
 from gcf_rt.results import Prediction, TrackPrediction
 from gcf_rt.scene import NormalizedScenes, Scenes, build_scenes, normalize
 from gcf_rt.spec import SceneSpec
-from gcf_rt.tracks import GridTracks, TrackTable, read_tracks_csv, resample, table_from_arrays
-
-__version__ = "0.1.0"
+from gcf_rt.tracks import (ColumnMap, GridTracks, TrackTable, read_tracks_csv, resample,
+                           table_from_arrays)
+from gcf_rt.version import __version__
 
 __all__ = ["ColumnMap", "GcfError", "GridTracks", "NormalizedScenes", "OnlinePredictor",
            "Prediction", "Predictor", "SceneSpec", "Scenes", "TargetFrame", "TrackPrediction",

@@ -1,15 +1,13 @@
 """`gcf-rt`: predict from a track file, explain one prediction, or describe a model.
 
-Bad input ends with one line on stderr naming file, line and field, and exit code 2.
+Bad input ends with one line on stderr naming file, line and field, and exit code 2; a usage
+error with exit code 64 (`gcf_rt.command_line` lists the codes).
 """
 from __future__ import annotations
 
 import json
-import os
-import signal
 import sys
-import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
@@ -18,6 +16,7 @@ from typing import Annotated, Optional
 import numpy as np
 import typer
 
+from gcf_rt.command_line import HELP_OPTIONS, bad_input_exits, run_app, version_option
 from gcf_rt.errors import GcfError, one_line
 from gcf_rt.explain import EXPLANATION_JSON, agent_scene, require_attention, write_explanation_json
 from gcf_rt.output import PredictionWriter, check_output_path
@@ -27,11 +26,23 @@ from gcf_rt.registry import (DEFAULT_MODEL, REGISTRY, ListedModel, Twin, list_mo
 from gcf_rt.results import Prediction
 from gcf_rt.tracks import ColumnMap, TrackTable, read_tracks_csv
 
-EXIT_BAD_INPUT = 2
+PROG = "gcf-rt"
 _LISTED_SKIPS = 8  # skipped ids named in the summary line before "..."
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_show_locals=False,
+                  context_settings=HELP_OPTIONS,
                   help="Lean GContextFormer runtime: multimodal trajectory prediction, no torch.")
+
+
+@app.callback()
+def _options(show_version: bool = version_option(PROG)) -> None:
+    """Lean GContextFormer runtime: multimodal trajectory prediction, no torch."""
+
+
+def main() -> None:
+    """The ``gcf-rt`` entry point."""
+    run_app(app, PROG)
+
 
 _COLUMNS = ColumnMap()  # the column options' defaults
 
@@ -55,25 +66,8 @@ TopKOption = Annotated[Optional[int], typer.Option(
     help="Keep the k most probable modes (at most the model's).")]
 
 
-EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE  # what a shell reports for a tool killed by it
-
-
-@contextmanager
-def _bad_input_exits() -> Iterator[None]:
-    """Turn a GcfError into its one-line message and exit code 2, never a traceback; end
-    quietly when stdout's reader has gone (``| head``). numpy's warnings stay off stderr: every
-    value they concern is checked for finiteness and refused by name."""
-    try:
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            yield
-    except GcfError as err:
-        typer.echo(f"gcf-rt: error: {err}", err=True)
-        raise typer.Exit(EXIT_BAD_INPUT) from None
-    except BrokenPipeError:
-        # Point stdout at /dev/null, or the interpreter's final flush would complain.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        raise typer.Exit(EXIT_BROKEN_PIPE) from None
+def _bad_input_exits():
+    return bad_input_exits(PROG)
 
 
 @contextmanager
@@ -130,14 +124,31 @@ def predict(
         with _time_column_noted(table, time_col, time_unit):
             stream = predictor.stream_tracks(table, None if at is None else at * time_unit,
                                              top_k, dt_in=dt_in)
-            with PredictionWriter(out, time_unit, predictor.metadata.dt) as writer:
+            with PredictionWriter(out, time_unit, predictor.metadata.dt) as writer, \
+                    _progress(stream.n_blocks) as advance:
                 for block in stream.blocks:
                     writer.write(block)
                     tally.add(block)
+                    advance()
         if plot is not None:
             _plot(plot, table, tally, predictor, at is not None, time_unit)
         typer.echo(one_line(_summary(table, tally, stream.skipped_agents, predictor, time_unit,
                                      time_col, dt_in)), err=True)
+
+
+# Runs of fewer blocks than this end too soon for a progress bar to help.
+_PROGRESS_MIN_BLOCKS = 8
+
+
+@contextmanager
+def _progress(total: int) -> Iterator[Callable[[], None]]:
+    """A progress bar on stderr for a long run when stderr is a terminal; silence otherwise (a
+    log or a pipe gets only the summary line)."""
+    if total < _PROGRESS_MIN_BLOCKS or not sys.stderr.isatty():
+        yield lambda: None
+        return
+    with typer.progressbar(length=total, label="predicting", file=sys.stderr) as bar:
+        yield lambda: bar.update(1)
 
 
 class _Tally:
@@ -248,7 +259,8 @@ def models(paths: Annotated[bool, typer.Option(
             typer.echo("  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
 
 
-_MODEL_COLUMNS = ("name", "agents", "data", "precision", "dt", "horizon", "validation", "size")
+_MODEL_COLUMNS = ("name", "agents", "data", "precision", "dt", "horizon", "validation", "size",
+                  "licence")
 
 
 def _model_row(listed: ListedModel) -> tuple[str, ...]:
@@ -258,7 +270,7 @@ def _model_row(listed: ListedModel) -> tuple[str, ...]:
     metrics = " ".join(f"{key} {value:.3f}" for key, value in meta.val_metrics.items())
     return (listed.name, meta.agent_type, meta.data, meta.precision, f"{meta.dt:g} s",
             f"{meta.t_pred * meta.dt:g} s", metrics or "-",
-            f"{listed.path.stat().st_size / 1e6:.2f} MB")
+            f"{listed.path.stat().st_size / 1e6:.2f} MB", meta.license)
 
 
 def _plot(path: Path, table: TrackTable, tally: _Tally, predictor: Predictor, at_given: bool,
@@ -302,4 +314,4 @@ def _summary(table: TrackTable, tally: _Tally, skipped: tuple[str, ...], predict
 
 
 if __name__ == "__main__":
-    app()
+    main()

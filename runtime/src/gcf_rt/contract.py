@@ -1,7 +1,7 @@
 """The names every part of gcf shares, each defined here once.
 
 Training, export, the runtime, the benches and `explain` import them: the ONNX graph's I/O names,
-the attention-map names, the model variants, the track columns, and the model facts carried in an
+the attention-map names, the model variants, and the model facts carried in an
 ONNX file's ``metadata_props`` with their validation. The C++ library cannot import Python, so
 ``tests/test_cpp_constants.py`` checks that its copies equal these.
 
@@ -81,22 +81,15 @@ VARIANTS: dict[str, tuple[str, str]] = {
 }
 
 
-# --- Track files. -----------------------------------------------------------------------------
-@dataclass(frozen=True)
-class ColumnMap:
-    """Names of the four columns a track CSV must have."""
-
-    time: str = "t"
-    agent: str = "agent_id"
-    x: str = "x"
-    y: str = "y"
-
-    def as_tuple(self) -> tuple[str, str, str, str]:
-        return (self.time, self.agent, self.x, self.y)
-
-
 # --- Model facts in metadata_props. -----------------------------------------------------------
-SCHEMA_VERSION = 2  # 2: agent_type and temperature
+# The compatibility rule (README, "Model metadata"): a runtime reads every schema from
+# MIN_SCHEMA_VERSION up to its own SCHEMA_VERSION. A key added after schema 1 is optional in an
+# older model and then takes its default (KEYS_SINCE); a newer schema needs a newer runtime.
+SCHEMA_VERSION = 3  # 2: agent_type and temperature; 3: license
+MIN_SCHEMA_VERSION = 1
+UNSPECIFIED_LICENSE = "unspecified"
+KEYS_SINCE: dict[str, tuple[int, Any]] = {"agent_type": (2, "unknown"), "temperature": (2, 1.0),
+                                          "license": (3, UNSPECIFIED_LICENSE)}
 KEY_PREFIX = "gcf."
 # Integers above this are not a trajectory model's; refusing them keeps buffer sizes sane.
 MAX_DIMENSION = 1 << 16
@@ -126,6 +119,7 @@ class ModelMetadata:
     variant: str
     data: str
     agent_type: str  # what the training tracks were: "vehicle", "pedestrian", ... or "unknown"
+    license: str  # the terms of the weights, from the training data's ("MIT", research only, ...)
     package_version: str
     checkpoint_sha256: str
     with_attention: bool = False
@@ -157,10 +151,15 @@ class ModelMetadata:
         the wrong JSON type or out of range, foreign conventions or schemas, unknown variants,
         a top-k outside 1..K, a temperature that is not a positive finite number and an invalid
         scene spec."""
-        values = {f.name: _parse_value(props, f.name, f.type, source) for f in fields(cls)}
-        if values["schema_version"] != SCHEMA_VERSION:
-            raise GcfError(f"metadata schema {values['schema_version']} is not the supported "
-                           f"{SCHEMA_VERSION}", path=source)
+        # Without a schema key the model is read as the current schema, so that a file with no
+        # gcf keys at all reports its first missing key in field order.
+        schema = (_parse_value(props, "schema_version", "int", source)
+                  if KEY_PREFIX + "schema_version" in props else SCHEMA_VERSION)
+        if not MIN_SCHEMA_VERSION <= schema <= SCHEMA_VERSION:
+            raise GcfError(f"metadata schema {schema} is outside the schemas this runtime reads "
+                           f"({MIN_SCHEMA_VERSION} to {SCHEMA_VERSION})", path=source)
+        values = {f.name: _parse_value(props, f.name, f.type, source, schema)
+                  for f in fields(cls)}
         if (values["convention"], values["convention_version"]) != (CONVENTION,
                                                                     CONVENTION_VERSION):
             raise GcfError(f"normalization convention {values['convention']} "
@@ -193,8 +192,12 @@ _JSON_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
     "dict[str, float]": ((dict,), "an object")}
 
 
-def _parse_value(props: Mapping[str, str], name: str, annotation: str, source: str) -> Any:
+def _parse_value(props: Mapping[str, str], name: str, annotation: str, source: str,
+                 schema: int = SCHEMA_VERSION) -> Any:
     key = KEY_PREFIX + name
+    since, default = KEYS_SINCE.get(name, (MIN_SCHEMA_VERSION, None))
+    if key not in props and schema < since:
+        return default
     if key not in props:
         raise GcfError(f"metadata key {key!r} is missing; this is not a gcf export "
                        f"(re-export it with `gcf export`)", path=source)

@@ -22,7 +22,7 @@ import numpy as np
 from gcf_rt.contract import (ATTENTION_AXES, ATTENTION_PREFIX, CROSS_ENHANCED, CROSS_STANDARD,
                              DECODER, ENCODER, GATE, ModelMetadata)
 from gcf_rt.errors import GcfError
-from gcf_rt.output import AtomicFile
+from gcf_rt.atomic import AtomicFile
 from gcf_rt.results import Prediction
 from gcf_rt.scene import Scenes, build_scenes
 from gcf_rt.spec import SceneSpec

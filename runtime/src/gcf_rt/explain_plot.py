@@ -15,7 +15,7 @@ from gcf_rt.contract import (ALPHA, CONTEXT_ATTENTION, CONTEXT_WEIGHT, CROSS_ENH
                              CROSS_STANDARD, GATE)
 from gcf_rt.errors import GcfError
 from gcf_rt.explain import DecoderAttention, Explanation
-from gcf_rt.plot import require_matplotlib
+from gcf_rt.plot import require_matplotlib, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -122,7 +122,7 @@ def write_figures(explanation: Explanation, row: int, out_dir: Path,
     written = []
     for name, figure in figures.items():
         written.append(out_dir / name)
-        _save(figure, written[-1])
+        save_figure(figure, written[-1])
     return written, notes
 
 
@@ -131,12 +131,6 @@ def _new_figure(width: float, height: float) -> Figure:
 
     return Figure(figsize=(width, height), dpi=DPI, layout="constrained")
 
-
-def _save(figure: Figure, path: Path) -> None:
-    try:
-        figure.savefig(path)
-    except (OSError, ValueError) as err:  # ValueError: an extension matplotlib cannot write
-        raise GcfError(f"cannot write figure: {err}", path=str(path)) from None
 
 
 def _world_axes(axes: Axes) -> None:

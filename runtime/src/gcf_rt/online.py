@@ -18,9 +18,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gcf_rt.errors import GcfError
-from gcf_rt.finite import quiet_overflow
 from gcf_rt.predictor import Prediction, Predictor
-from gcf_rt.scene import Scenes, build_scenes
+from gcf_rt.scene import Scenes, build_scenes, quiet_overflow
 from gcf_rt.tracks import (GridTracks, TrackTable, grid_steps, interpolate_at, is_gap,
                            table_from_arrays)
 

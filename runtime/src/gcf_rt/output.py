@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from gcf_rt.atomic import AtomicFile
 from gcf_rt.errors import GcfError
 from gcf_rt.results import Prediction
 
@@ -126,43 +126,6 @@ class PredictionWriter:
         if self.json:
             self._stream.write("\n ]\n}\n" if self._scenes_written else "]\n}\n")
         self._stream.flush()
-
-
-class AtomicFile:
-    """A text file written beside its final path and renamed over it only on success. A path
-    that exists and is not a regular file (a FIFO, a device) is written in place."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        in_place = path.exists() and not path.is_file()
-        self.temp = path if in_place else path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        self._stream: IO[str] | None = None
-
-    def open(self) -> IO[str]:
-        try:
-            self._stream = self.temp.open("w", newline="", encoding="utf-8")
-        except OSError as err:
-            raise GcfError(f"cannot write: {err.strerror}", path=str(self.path)) from None
-        return self._stream
-
-    def __enter__(self) -> IO[str]:
-        return self.open()
-
-    def __exit__(self, kind, error, trace) -> None:
-        self.close(commit=kind is None)  # an exception part way leaves the old file as it was
-
-    def close(self, commit: bool) -> None:
-        try:
-            if self._stream is not None:
-                self._stream.close()
-            if commit and self.temp != self.path:
-                os.replace(self.temp, self.path)
-        except OSError as err:
-            commit = False
-            raise GcfError(f"cannot write: {err.strerror}", path=str(self.path)) from None
-        finally:
-            if not commit and self.temp != self.path:
-                self.temp.unlink(missing_ok=True)
 
 
 def write_csv_rows(prediction: Prediction, stream: IO[str], time_unit: float) -> None:

@@ -4,12 +4,12 @@ matplotlib is optional (``pip install 'gcf-rt[plot]'``) and imported only here, 
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gcf_rt.atomic import atomic_path
 from gcf_rt.errors import GcfError
 from gcf_rt.output import refuse_overwrite
 from gcf_rt.results import Prediction
@@ -54,7 +54,8 @@ HISTORY_COLOUR = "0.15"  # predicted agents' histories: dark, so that colour mea
 def plot_step(path: str | Path, tracks: TrackTable, prediction: Prediction, step: int,
               history_s: float, time_unit: float = 1.0, focus: int | None = None) -> None:
     """Save `draw_step`'s figure to ``path`` (its suffix is the format)."""
-    _save(draw_step(tracks, prediction, step, history_s, time_unit, focus), Path(path))
+    save_figure(draw_step(tracks, prediction, step, history_s, time_unit, focus), Path(path),
+                bbox_inches="tight")
 
 
 def draw_step(tracks: TrackTable, prediction: Prediction, step: int, history_s: float,
@@ -213,11 +214,12 @@ def _history(tracks: TrackTable, recent: np.ndarray, code: int) -> np.ndarray:
     return tracks.xy[own][np.argsort(tracks.time[own])]
 
 
-def _save(figure: Figure, path: Path) -> None:
-    temp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:  # beside the target, then renamed: a failure leaves no half image
-        figure.savefig(temp, bbox_inches="tight", format=path.suffix.lower().lstrip("."))
-        os.replace(temp, path)
+def save_figure(figure: Figure, path: Path, **options) -> None:
+    """Every figure of the project goes to disk through this: renamed into place whole, in the
+    format its extension names; a failure is one `GcfError` naming the file."""
+    path = Path(path)
+    try:
+        with atomic_path(path) as temp:
+            figure.savefig(temp, format=path.suffix.lower().lstrip("."), **options)
     except (OSError, ValueError) as err:  # ValueError: an extension matplotlib cannot write
-        temp.unlink(missing_ok=True)
         raise GcfError(f"cannot write plot: {err}", path=str(path)) from None

@@ -6,18 +6,17 @@ from pathlib import Path
 
 import numpy as np
 
-from gcf_rt.arrays import scenes_from_arrays
 from gcf_rt.contract import (NEIGHBOR_OBS, OUTPUT_NAMES, TARGET_OBS, check_top_k, input_shapes,
                              model_feed)
 from gcf_rt.errors import GcfError
 from gcf_rt.explain import Explanation, explain
-from gcf_rt.finite import quiet_overflow, require_distribution, require_finite
 from gcf_rt.registry import resolve_model
 from gcf_rt.results import Prediction, TensorInfo, TrackPrediction, TrackStream
-from gcf_rt.scene import Scenes, build_scenes, empty_scenes, normalize
+from gcf_rt.scene import (Scenes, build_scenes, empty_scenes, normalize, quiet_overflow,
+                          require_distribution, require_finite, scenes_from_arrays)
 from gcf_rt.session import DEFAULT_ARENA, DEFAULT_PROVIDERS, Arena, open_model, run_options
-from gcf_rt.track_pipeline import short_history_agents, step_blocks
-from gcf_rt.tracks import GridTracks, TrackTable, grid_step, resample
+from gcf_rt.tracks import (GridTracks, TrackTable, grid_step, resample, short_history_agents,
+                           step_blocks)
 
 # Scenes per block and per session run. onnxruntime's arena grows ~0.8 MB per scene of one run,
 # so 64 keeps a run near 50 MB (256 needed 200 MB) at the same throughput; the C++ Options
@@ -130,7 +129,7 @@ class Predictor:
         skipped = short_history_agents(grid, spec.t_obs, None if steps is None else steps[0])
         blocks = step_blocks(grid, spec.t_obs, steps, self.max_batch)
         return TrackStream(self._predict_blocks(grid, blocks, top_k),
-                           tuple(str(name) for name in grid.agent_names[skipped]))
+                           tuple(str(name) for name in grid.agent_names[skipped]), len(blocks))
 
     def _predict_blocks(self, grid: GridTracks, blocks: list[np.ndarray],
                         top_k: int | None) -> Iterator[Prediction]:

@@ -32,7 +32,8 @@ INT8_SUFFIX = "-int8"  # appended to a name to choose its int8 twin
 @dataclass(frozen=True)
 class RegisteredModel:
     name: str
-    stem: str  # file name stem inside gcf_rt/models/
+    stem: str  # file name stem inside gcf_rt/models/ (and of its checkpoint in gcf_train)
+    preset: str  # the training preset that makes it (`gcf train --config <preset>`)
 
     def path(self, twin: Twin = Twin.FP32) -> Path:
         # pip installs the package as plain files, so the resource is a real path.
@@ -40,9 +41,9 @@ class RegisteredModel:
 
 
 # The stems keep the names the files shipped under (gcf_synth: the synthetic-ramp highway
-# model), so that older paths in scripts and C++ builds stay valid.
-REGISTRY = (RegisteredModel("highway", "gcf_synth"),
-            RegisteredModel("pedestrian", "gcf_pedestrian"))
+# model). Everything that needs a shipped file asks this table for it.
+REGISTRY = (RegisteredModel("highway", "gcf_synth", "synth"),
+            RegisteredModel("pedestrian", "gcf_pedestrian", "pedestrian"))
 DEFAULT_MODEL = "highway"
 
 

@@ -80,6 +80,7 @@ class TrackStream:
 
     blocks: Iterator[Prediction]
     skipped_agents: tuple[str, ...]
+    n_blocks: int  # how many `blocks` yields, for a progress bar
 
 
 @dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly

@@ -1,4 +1,6 @@
-"""Scene building: windows, neighbour selection, padding and mask (paper sections 2.1.1, 2.1.4).
+"""Scene building: windows, neighbour selection, padding and mask (paper sections 2.1.1, 2.1.4),
+from a resampled track table (`build_scenes`) or from plain arrays (`scenes_from_arrays`), and the
+finiteness checks that name the scene a bad value belongs to.
 
 All arrays here are world-frame float64; `NormalizedScenes` is what a model consumes.
 """
@@ -8,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gcf_rt.errors import GcfError
 from gcf_rt.normalize import TargetFrame
 from gcf_rt.spec import SceneSpec
 from gcf_rt.tracks import GridTracks, scene_steps
@@ -209,3 +212,88 @@ def normalize(scenes: Scenes) -> NormalizedScenes:
     f32 = lambda a: None if a is None else a.astype(np.float32)  # noqa: E731
     return NormalizedScenes(f32(frame.forward(scenes.target_obs)), f32(neighbors),
                             scenes.neighbor_mask.copy(), f32(future), frame)
+
+
+# --- Finiteness: far-out coordinates overflow to inf, which these checks refuse. ------------
+def quiet_overflow() -> np.errstate:
+    """Silence numpy overflow warnings: far-out coordinates overflow to inf, which is harmless
+    (an infinite distance makes no neighbour) or refused by `require_finite` (GcfError)."""
+    return np.errstate(over="ignore", invalid="ignore")
+
+
+def require_finite(values: np.ndarray, what: str, scenes: Scenes | None = None,
+                   dt: float | None = None) -> None:
+    """Refuse NaN/inf; with ``scenes`` (rows of ``values``), name the first bad scene."""
+    bad = ~np.isfinite(values)
+    if bad.any():
+        raise GcfError(f"{what} are not finite{_where(bad, scenes, dt)}")
+
+
+# A top-k of a softmax sums to at most 1; float32 rounding stays far below this slack.
+DISTRIBUTION_SLACK = 1e-3
+
+
+def require_distribution(probabilities: np.ndarray, scenes: Scenes, dt: float) -> None:
+    """Refuse model probabilities [B, K] (finite) that are no top of a distribution: each in
+    [0, 1], summing to at most 1, and not all zero (renormalising them would divide by 0)."""
+    total = probabilities.astype(np.float64).sum(axis=1)
+    bad = ((probabilities < 0) | (probabilities > 1)).any(axis=1)
+    bad |= (total > 1 + DISTRIBUTION_SLACK) | (probabilities[:, 0] <= 0)
+    if bad.any():
+        raise GcfError("model probabilities are not a distribution (each in [0, 1], summing to "
+                       f"at most 1, the first above 0){_where(bad, scenes, dt)}")
+
+
+def _where(bad: np.ndarray, scenes: Scenes | None, dt: float | None) -> str:
+    """Names the agent of the first bad row of ``bad`` [B, ...], for scenes from tracks."""
+    if scenes is None:
+        return ""
+    row = int(np.flatnonzero(bad.reshape(bad.shape[0], -1).any(axis=1))[0])
+    if scenes.agent[row] < 0:
+        return ""
+    return (f" for agent {str(scenes.agent_names[scenes.agent[row]])!r} at t0 "
+            f"{scenes.step[row] * dt:g} s; its track is probably corrupt")
+
+
+# --- Plain arrays to scenes: each target's neighbours chosen among its own candidates. ------
+def scenes_from_arrays(spec: SceneSpec, target_obs: np.ndarray, neighbors: np.ndarray | None = None,
+                       neighbor_mask: np.ndarray | None = None) -> Scenes:
+    """World-frame `Scenes` from target histories [B, T_obs, 2] and optional candidate histories
+    [B, M, T_obs, 2] (other agents only) with mask [B, M]; each target's neighbours are chosen
+    among its own candidates as `select_neighbors` chooses (nearest first within the radius)."""
+    target_obs = np.asarray(target_obs, dtype=np.float64)
+    if target_obs.ndim != 3 or target_obs.shape[1:] != (spec.t_obs, 2):
+        raise GcfError(f"target histories must be [B, {spec.t_obs}, 2], got "
+                       f"{list(target_obs.shape)}")
+    n = target_obs.shape[0]
+    if neighbors is None:
+        neighbors = np.zeros((n, 0, spec.t_obs, 2))
+    neighbors = np.asarray(neighbors, dtype=np.float64)
+    if neighbors.ndim != 4 or neighbors.shape[0] != n or neighbors.shape[2:] != (spec.t_obs, 2):
+        raise GcfError(f"neighbour histories must be [{n}, M, {spec.t_obs}, 2], got "
+                       f"{list(neighbors.shape)}")
+    mask = (np.ones(neighbors.shape[:2], dtype=bool) if neighbor_mask is None
+            else np.asarray(neighbor_mask, dtype=bool))
+    if mask.shape != neighbors.shape[:2]:
+        raise GcfError(f"neighbour mask must be {list(neighbors.shape[:2])}, got "
+                       f"{list(mask.shape)}")
+    require_finite(target_obs, "target histories")
+    require_finite(neighbors[mask], "neighbour histories")
+    if n == 0:
+        return empty_scenes(spec, np.array([], dtype=str))
+    chosen = np.empty((n, spec.neighbor_slots), dtype=np.int64)
+    dropped = np.empty(n, dtype=np.int64)
+    # Every target at once (no per-target loop: batch 1 costs little more than the session run),
+    # in blocks that keep the distance temporaries near SELECTION_PAIRS pairs.
+    block = max(1, SELECTION_PAIRS // max(1, neighbors.shape[1]))
+    with quiet_overflow():
+        for lo in range(0, n, block):
+            rows = slice(lo, lo + block)
+            dist = mean_distance_each(target_obs[rows], neighbors[rows])
+            dist[~mask[rows]] = np.inf  # a masked-out candidate is never chosen
+            chosen[rows], dropped[rows] = nearest_within(dist, spec.radius, spec.neighbor_slots)
+        slots, slot_mask = assemble(target_obs, neighbors, chosen, spec)
+    unknown = np.full(n, -1, dtype=np.int64)
+    return Scenes(target_obs, slots, slot_mask, None, unknown,
+                  np.full((n, spec.n_max), -1, dtype=np.int64), unknown, dropped,
+                  np.array([], dtype=str))

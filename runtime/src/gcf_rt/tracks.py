@@ -17,9 +17,22 @@ from pathlib import Path
 
 import numpy as np
 
-from gcf_rt.contract import ColumnMap
 from gcf_rt.errors import GcfError
 from gcf_rt.text_rows import SPACE, row_chunks
+
+
+@dataclass(frozen=True)
+class ColumnMap:
+    """Names of the four columns a track CSV must have."""
+
+    time: str = "t"
+    agent: str = "agent_id"
+    x: str = "x"
+    y: str = "y"
+
+    def as_tuple(self) -> tuple[str, str, str, str]:
+        return (self.time, self.agent, self.x, self.y)
+
 
 # A sample interval may exceed the model step by this fraction (timestamp jitter) and still be
 # interpolated; anything longer is a gap that splits the track.
@@ -471,3 +484,29 @@ def scene_steps(grid: GridTracks, t_obs: int, t_after: int = 0) -> tuple[np.ndar
     ranges = [np.arange(lo, hi + 1) for lo, hi in zip(first, last) if hi >= lo]
     covered = np.concatenate(ranges) if ranges else np.zeros(0, dtype=np.int64)
     return np.unique(covered, return_counts=True)
+
+
+# --- The track pipeline's bookkeeping: which scenes to build in which block (memory stays
+# bounded on long recordings), and which agents have too little history. --------------------
+def step_blocks(grid: GridTracks, t_obs: int, steps: np.ndarray | None,
+                limit: int) -> list[np.ndarray]:
+    """Last-observation steps that have scenes (all, or those of ``steps``), split so that each
+    block holds about ``limit`` scenes."""
+    have, count = scene_steps(grid, t_obs)
+    if steps is not None:
+        wanted = np.isin(have, steps)
+        have, count = have[wanted], count[wanted]
+    if have.size == 0:
+        return []
+    block = (np.cumsum(count) - count) // limit
+    return np.split(have, np.flatnonzero(np.diff(block)) + 1)
+
+
+def short_history_agents(grid: GridTracks, t_obs: int, step: int | None) -> np.ndarray:
+    """Agent codes with too little history: never T_obs consecutive grid steps, or (at ``step``)
+    present then but with fewer than T_obs steps behind them."""
+    every_agent = np.arange(len(grid.agent_names))
+    if step is None:
+        return np.setdiff1d(every_agent, grid.agent[grid.length >= t_obs])
+    present = (grid.start <= step) & (grid.end >= step)
+    return np.unique(grid.agent[present & (grid.start > step - t_obs + 1)])

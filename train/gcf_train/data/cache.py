@@ -10,12 +10,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
+from gcf_rt.atomic import atomic_path
+from gcf_rt.errors import GcfError
 from gcf_rt.scene import Scenes
 
 FORMAT = 2
@@ -48,17 +49,18 @@ def cached_scenes(names: list[str], spec, options: dict[str, Any],
     folder = cache_dir() / f"scenes-{cache_key(names, spec, options)}"
     if not (folder / "done").is_file():
         scenes = build()
-        tmp = folder.with_name(f"{folder.name}.{os.getpid()}.tmp")
-        tmp.mkdir(parents=True, exist_ok=True)
-        for field in _FIELDS:
-            value = getattr(scenes, field)
-            if field == "agent_names":  # object array in memory; fixed-width on disk, no pickle
-                value = np.asarray(value, dtype=str)
-            np.save(tmp / f"{field}.npy", value, allow_pickle=False)
-        (tmp / "done").write_text("")
+        folder.parent.mkdir(parents=True, exist_ok=True)
         try:
-            os.replace(tmp, folder)
-        except OSError:  # another process stored the same split first
-            shutil.rmtree(tmp, ignore_errors=True)
+            with atomic_path(folder) as tmp:
+                tmp.mkdir()
+                for field in _FIELDS:
+                    value = getattr(scenes, field)
+                    if field == "agent_names":  # object in memory; fixed-width on disk, no pickle
+                        value = np.asarray(value, dtype=str)
+                    np.save(tmp / f"{field}.npy", value, allow_pickle=False)
+                (tmp / "done").write_text("")
+        except GcfError:
+            if not (folder / "done").is_file():  # else another process stored it first
+                raise
     return Scenes(**{f: np.load(folder / f"{f}.npy", mmap_mode="r", allow_pickle=False)
                      for f in _FIELDS})

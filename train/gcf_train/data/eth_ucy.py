@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcf_rt.contract import ColumnMap
+from gcf_rt.tracks import ColumnMap
 from gcf_rt.errors import GcfError
 from gcf_rt.tracks import TrackTable, read_tracks_csv, table_from_arrays
 

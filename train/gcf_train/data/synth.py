@@ -16,6 +16,10 @@ Road (metres; x along the direction of travel, y to the left, so the ramps lie t
     ``mixed``    road 0-550 m; an on-ramp upstream (acceleration lane 120-250 m) and an off-ramp
                  downstream (deceleration lane 320-420 m). On-ramp vehicles always merge; exits
                  are drawn for mainline vehicles only.
+    ``weave``    road 0-500 m; the on-ramp joins at 150 m and lane 3 runs on as one auxiliary
+                 lane to the off-ramp's gore at 300 m: mergers leave it and exiters enter it along
+                 the same 150 m, so the two flows cross (a weaving section, which none of the
+                 others has). On-ramp vehicles always merge, as in ``mixed``.
 
     The camera sees x >= 0 and y >= -45 m: vehicles enter 150 m upstream of it (so entering is
     never seen) and leave at the end of the road or of the ramp's view. 60 s of warm-up run
@@ -23,11 +27,12 @@ Road (metres; x along the direction of travel, y to the left, so the ramps lie t
 
 Traffic (per-driver values drawn uniformly in the ranges given)
     Poisson arrivals: 1400 / 1500 / 1200 veh/h on lanes 0 / 1 / 2 and 650 veh/h on the on-ramp
-    (500 veh/h in ``mixed``, where lane 2 also carries the exiters). An arrival waits until it
-    can enter at no less than the speed of the vehicle ahead with IDM braking at most 0.5 m/s^2
-    (closer entries would start braking waves). Mean speeds come out at ~15 m/s in ``diverge``
-    and 11-12 m/s with stop-and-go near the on-ramp in the others; about 700-800 vehicles pass
-    in 600 s, as the three lanes are near capacity and more demand would only queue off-camera.
+    (500 veh/h in ``mixed`` and ``weave``, where lane 2 also carries the exiters). An arrival
+    waits until it can enter at no less than the speed of the vehicle ahead with IDM braking at
+    most 0.5 m/s^2 (closer entries would start braking waves). Mean speeds come out at ~15 m/s
+    in ``diverge``, ~14 m/s in ``weave`` and 11-12 m/s with stop-and-go near the on-ramp in the
+    others; about 700-800 vehicles pass in 600 s, as the three lanes are near capacity and more
+    demand would only queue off-camera.
 
     Cars: length 4.2-5.0 m, desired speed N(19.5, 1.5) m/s (the limit, 70 km/h, is 19.4 m/s),
     acceleration 1.2-2.0 m/s^2, comfortable deceleration 1.8-2.5 m/s^2, time headway 0.9-1.4 s,
@@ -64,6 +69,14 @@ Output
     Recorded at ``sample_hz`` (default 10 Hz) for t in [0, duration_s); the internal step is
     0.1 s (or one sample period if that is finer). Positions are vehicle centres with N(0, 5 cm)
     detection noise per coordinate. Agent ids number vehicles in order of first appearance.
+
+Tracker degradation (`degrade`, off unless asked for)
+    What a real tracker adds to these clean tracks, for data sets that should look measured:
+    extra N(0, ``noise_m``^2) position noise per coordinate, single frames lost at random
+    (``drop_rate`` of the rows) and gaps (``gap_per_s`` per second of each track, each losing
+    every frame of the agent for ``gap_s`` seconds, drawn uniformly). Lost frames are rows
+    missing from the table, so a reader meets them as a real recording's: a lost frame or two is
+    interpolated over, a gap longer than a model step splits the track. Deterministic per seed.
 """
 from __future__ import annotations
 
@@ -72,10 +85,11 @@ from pathlib import Path
 
 import numpy as np
 
+from gcf_rt.atomic import AtomicFile
 from gcf_rt.errors import GcfError
 from gcf_rt.tracks import TrackTable, table_from_arrays
 
-SCENARIOS = ("diverge", "merge", "mixed")
+SCENARIOS = ("diverge", "merge", "mixed", "weave")
 
 LANE_WIDTH = 3.5
 RAMP = 3  # index of the ramp lane, right of mainline lanes 0..2
@@ -152,6 +166,9 @@ LAYOUTS = {
     # Lane 2 also carries the exiters here, so it has fewer gaps for mergers.
     "mixed": Layout(merge_start=120.0, merge_end=250.0, diverge_start=320.0, diverge_end=420.0,
                     road_end=550.0, ramp_veh_h=500.0),
+    # One lane 3 serves both ramps: the acceleration lane is the deceleration lane.
+    "weave": Layout(merge_start=150.0, merge_end=300.0, diverge_start=150.0, diverge_end=300.0,
+                    road_end=500.0, ramp_veh_h=500.0),
 }
 
 
@@ -284,9 +301,62 @@ def write_tracks_csv(table: TrackTable, path: str | Path) -> None:
     names = table.agent_names[table.agent]
     rows = (f"{t:.3f},{a},{x:.4f},{y:.4f}\n"
             for t, a, (x, y) in zip(table.time.tolist(), names.tolist(), table.xy.tolist()))
-    with open(path, "w", encoding="utf-8", newline="") as out:
+    with AtomicFile(Path(path)) as out:
         out.write("t,agent_id,x,y\n")
         out.writelines(rows)
+
+
+@dataclass(frozen=True)
+class Degradation:
+    """How `degrade` spoils clean tracks (the module docstring); the defaults spoil nothing."""
+
+    noise_m: float = 0.0  # sigma of the extra position noise per coordinate, metres
+    drop_rate: float = 0.0  # share of the rows lost one by one
+    gap_per_s: float = 0.0  # gaps per second of each track
+    gap_s: tuple[float, float] = (0.5, 2.0)  # the range of a gap's length, seconds
+
+    def __post_init__(self) -> None:
+        lo, hi = self.gap_s
+        if not (self.noise_m >= 0 and 0 <= self.drop_rate < 1 and self.gap_per_s >= 0
+                and 0 < lo <= hi):
+            raise GcfError(f"{self} is out of range")
+
+
+def degrade(table: TrackTable, degradation: Degradation, seed: int) -> TrackTable:
+    """``table`` as a tracker would deliver it: noisier, with single frames and short stretches
+    of each track missing (rows left out, not marked)."""
+    if not len(table):
+        return table
+    rng = np.random.default_rng(seed)
+    lost = (rng.random(len(table)) < degradation.drop_rate) | _in_gaps(table, degradation, rng)
+    xy = table.xy + rng.normal(0.0, degradation.noise_m, table.xy.shape)
+    keep = ~lost
+    return table_from_arrays(table.time[keep], table.agent_names[table.agent[keep]], xy[keep],
+                             source=f"{table.source}:degraded")
+
+
+def _in_gaps(table: TrackTable, degradation: Degradation, rng: np.random.Generator
+             ) -> np.ndarray:
+    """Rows inside a gap: per agent, Poisson(gap_per_s x its track's seconds) gaps, each from a
+    uniform time of the track for a uniform ``gap_s``."""
+    n_agents = len(table.agent_names)
+    first, last = np.full(n_agents, np.inf), np.full(n_agents, -np.inf)
+    np.minimum.at(first, table.agent, table.time)
+    np.maximum.at(last, table.agent, table.time)
+    span = last - first
+    agent = np.repeat(np.arange(n_agents), rng.poisson(degradation.gap_per_s * span))
+    start = first[agent] + rng.random(agent.size) * span[agent]
+    end = start + rng.uniform(*degradation.gap_s, agent.size)
+    # One sorted key for (agent, time), agents far enough apart that no gap reaches the next.
+    t0, stride = table.time.min(), np.ptp(table.time) + degradation.gap_s[1] + 1.0
+    order = np.lexsort((table.time, table.agent))
+    key = table.agent[order] * stride + (table.time[order] - t0)
+    cover = np.zeros(len(table) + 1, dtype=np.int64)
+    np.add.at(cover, np.searchsorted(key, agent * stride + (start - t0)), 1)
+    np.add.at(cover, np.searchsorted(key, agent * stride + (end - t0)), -1)
+    inside = np.zeros(len(table), dtype=bool)
+    inside[order] = np.cumsum(cover[:-1]) > 0
+    return inside
 
 
 def _draw_fleet(rng: np.random.Generator, layout: Layout, t0: float, t1: float) -> Fleet:

@@ -1,0 +1,8 @@
+#include <cstdio>
+
+#include "gcf/version.hpp"
+
+int main() {
+    std::printf("%s\n", gcf::version());
+    return 0;
+}

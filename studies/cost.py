@@ -1,0 +1,301 @@
+"""Cost/accuracy study: what a model sized for a vehicle CPU loses against today's.
+
+Each point is a preset trained with some cost switches (`model.d_model`, `heads`, `ffn_mult`,
+`encoder_layers`, `k_modes`, `mae_attention`, `preselect`) on that preset's own budget, selected
+on validation, exactly as the accuracy study trains (`accuracy_plan.run`); today's model of each
+data set is the accuracy study's seed-0 GCF run of the same preset. Training leaves one record
+per point in ``studies/results/cost/<point>.json``, so the study resumes point by point.
+
+Timing is a separate step, run on quiet cores with nothing training (``--time``): for every
+point, in one run, FLOPs per agent, training samples/s (a full step at the preset's batch, one
+thread) and the C++ end to end (`gcf_bench`, as `make test-cpp` builds it) per agent at batch 1
+and 64 on 1 and 2 threads. ``--summary`` writes the tables and the Pareto plots (C++ ms per agent
+against validation minFDE) into ``studies/README.md``.
+
+    python -m studies.cost --workers 1        # train what is missing (resumable)
+    python -m studies.cost --time             # time every trained point (nothing else running)
+    python -m studies.cost --summary
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import tempfile
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from bench.timing import ROOT, flops_per_scene, machine_info, pin_to_two_cores, run_cpp
+from gcf_export.export import write_exports
+from gcf_export.graph import example_inputs
+from gcf_export.writer import DEFAULT_OPSET
+from gcf_rt.contract import ModelMetadata
+from gcf_train.checkpoint import Checkpoint, load_checkpoint
+from gcf_train.losses.objective import GcfObjective
+from studies import accuracy_plan, accuracy_report, accuracy_results, runner
+from studies import form_cost
+
+RUNS = Path("runs") / "cost"  # relative to ROOT
+RECORDS = runner.RESULTS / "cost"
+REFERENCE = "today"  # the point name of each data set's current model
+# What is timed, per agent: the C++ end to end at these batches and thread counts.
+BATCHES, THREADS = (1, 64), (1, 2)
+BLOCK = ("cost-report", "python -m studies.cost --summary")
+
+
+class Point(NamedTuple):
+    data: str  # a shipped preset's name
+    variant: str
+    tag: str  # the cost switches, in short
+    overrides: list[str]
+
+    @property
+    def name(self) -> str:
+        return f"{self.data}-{self.variant}-{self.tag}"
+
+
+def point(data: str, tag: str, variant: str = "gcf", **switches: object) -> Point:
+    """A point: the preset with ``model.<key>=<value>`` for each switch."""
+    values = {k: f'"{v}"' if isinstance(v, str) else v for k, v in switches.items()}
+    return Point(data, variant, tag, [f"model.{k}={v}" for k, v in values.items()])
+
+
+# Most telling first: width alone, then the MAE form, K and pre-selection at that width, then
+# depth and Base at the same cost. ETH/UCY scenes keep their preset's K (zara1 70, univ 50).
+POINTS = [
+    point("synth", "d64-dot-k100", d_model=64),
+    point("synth", "d64-dot-k100-m30", d_model=64, preselect=30),
+    point("synth", "d64-lit-k100", d_model=64, mae_attention="literal"),
+    point("synth", "d64-dot-k50", d_model=64, k_modes=50),
+    point("synth", "d64-lit-k50", d_model=64, mae_attention="literal", k_modes=50),
+    point("synth", "d64-dot-k100-m40", d_model=64, preselect=40),
+    point("synth", "d64-dot-k100-e1", d_model=64, encoder_layers=1),
+    point("synth", "d64-k100", "base", d_model=64),
+    point("synth", "d64-k100-m30", "base", d_model=64, preselect=30),
+    point("synth", "d96-dot-k100-m30", d_model=96, preselect=30),
+    point("zara1", "d64", d_model=64),
+    point("zara1", "d64-m30", d_model=64, preselect=30),
+    point("zara1", "d64-m30", "base", d_model=64, preselect=30),
+    point("univ", "d64", d_model=64),
+    point("univ", "d64-m30", d_model=64, preselect=30),
+]
+DATA = ("synth", "zara1", "univ")
+
+
+def record_path(name: str) -> Path:
+    return RECORDS / f"{name}.json"
+
+
+def train_point(p: Point, threads: int) -> str:
+    try:
+        record = accuracy_plan.run(p, threads, RUNS, test=False)
+    except Exception as err:  # noqa: BLE001 - keep going; a rerun resumes it
+        return f"run {p.name} failed ({err}); see its train.log"
+    runner.write_record(record_path(p.name), record)
+    best = min(record["val_curve"], key=lambda r: r["minFDE"])
+    return f"done {p.name}: validation minFDE {best['minFDE']:.3f} (epoch {best['epoch']})"
+
+
+def trained() -> dict[str, dict]:
+    """Every point with a record, today's models (the accuracy study's records) among them."""
+    records = {f"{data}-gcf-{REFERENCE}": accuracy_results.record_path(f"{data}-gcf-s0")
+               for data in DATA}
+    records |= {p.name: record_path(p.name) for p in POINTS}
+    return {name: json.loads(path.read_text()) for name, path in records.items()
+            if path.is_file()}
+
+
+def checkpoint_of(name: str) -> Path:
+    """The selected checkpoint of a point: today's is the shipped or the zoo's."""
+    if name.endswith(f"-{REFERENCE}"):
+        data = name.split("-")[0]
+        if data == "synth":
+            from gcf_train.shipped import checkpoint_path
+
+            return checkpoint_path("highway")
+        return ROOT / "models" / "zoo" / f"{data}-gcf-s0.pt"
+    return ROOT / RUNS / name / "best.pt"
+
+
+def time_point(ckpt: Checkpoint, work: Path) -> dict:
+    """FLOPs per agent, training samples/s and C++ end-to-end ms per agent of one checkpoint."""
+    model = ckpt.model.eval()
+    torch.manual_seed(0)
+    flops = flops_per_scene(model, example_inputs(model, 64), ckpt.config.model.top_k)
+    torch.set_num_threads(1)
+    step = form_cost.step_samples_per_s(ckpt.model.train(), GcfObjective(ckpt.config.loss), False, 4)
+    metadata = ModelMetadata.for_spec(
+        ckpt.spec, k_modes=ckpt.config.model.k_modes, top_k=ckpt.config.model.top_k,
+        variant=ckpt.config.model.variant, data=ckpt.config.data.name,
+        agent_type=ckpt.config.data.resolved_agent_type,
+        license=ckpt.config.data.resolved_license, package_version="cost-study",
+        checkpoint_sha256=ckpt.sha256)
+    onnx = work / "model.onnx"
+    write_exports(ckpt.model.eval(), metadata, onnx, DEFAULT_OPSET)
+    cpp = {}
+    for threads in THREADS:
+        for batch in BATCHES:
+            timed = run_cpp(onnx, batch, threads)
+            if timed is None:
+                raise SystemExit("cpp/build/tools/gcf_bench is missing: run `make test-cpp`")
+            cpp[f"b{batch}_t{threads}"] = timed["predict"]["p50_ms"] / batch
+    return {"mflops_per_agent": flops / 1e6, "train_samples_per_s": step,
+            "cpp_ms_per_agent": cpp}
+
+
+def time_all() -> Path:
+    """Time every trained point in one run; one record for the lot."""
+    cores = pin_to_two_cores()
+    timed = {}
+    for name in trained():
+        with tempfile.TemporaryDirectory() as tmp:
+            timed[name] = time_point(load_checkpoint(checkpoint_of(name)), Path(tmp))
+        row = timed[name]
+        print(f"{name:28s} {row['mflops_per_agent']:6.1f} MFLOP  "
+              f"{row['train_samples_per_s']:6.0f} samples/s  C++ "
+              + "  ".join(f"{k} {v:.3f}" for k, v in row["cpp_ms_per_agent"].items()),
+              flush=True)
+    day = dt.date.today().isoformat()
+    return runner.write_record(RECORDS / f"timing-{day}.json", {
+        "date": day, "machine": machine_info(cores), "command": "python -m studies.cost --time",
+        "step_batch": form_cost.BATCH, "points": timed})
+
+
+def latest_timing() -> dict:
+    files = sorted(RECORDS.glob("timing-*.json"))
+    return json.loads(files[-1].read_text()) if files else {"points": {}}
+
+
+def best_validation(record: dict) -> dict:
+    return min(record["val_curve"], key=lambda r: r["minFDE"])
+
+
+class Row(NamedTuple):
+    name: str
+    data: str
+    epochs: int
+    val: dict  # the selected epoch's validation minADE / minFDE
+    cost: dict | None  # the timing record's entry; None before ``--time``
+
+
+def rows(records: dict[str, dict], timing: dict) -> list[Row]:
+    return [Row(name, name.split("-")[0], record["epochs"], best_validation(record),
+                timing["points"].get(name)) for name, record in records.items()]
+
+
+def cpp_cost(row: Row) -> float:
+    """The figure the goal is set on: C++ end to end per agent, batch 64, 1 thread."""
+    return row.cost["cpp_ms_per_agent"]["b64_t1"]
+
+
+def table(data_rows: list[Row]) -> str:
+    """The points of one data set, cheapest first, each against today's model."""
+    today = next((r for r in data_rows if r.name.endswith(REFERENCE)), None)
+    lines = ["| point | epochs | validation minADE / minFDE | minFDE vs today | MFLOP/agent | "
+             "train samples/s | C++ ms/agent: b1 t1 / b64 t1 / b1 t2 / b64 t2 | "
+             "C++ b64 t1 vs today |", "|" + "---|" * 8]
+    for row in sorted(data_rows, key=lambda r: (cpp_cost(r) if r.cost else np.inf, r.name)):
+        change = (f"{accuracy_report.change('minFDE', row.val, today.val):+.1f} %"
+                  if today else "")
+        cells = [row.name, str(row.epochs), accuracy_report.pair(row.val["minADE"],
+                                                                  row.val["minFDE"]), change]
+        if row.cost:
+            cpp = row.cost["cpp_ms_per_agent"]
+            ratio = f"{cpp_cost(row) / cpp_cost(today):.2f}x" if today and today.cost else ""
+            cells += [f"{row.cost['mflops_per_agent']:.1f}",
+                      f"{row.cost['train_samples_per_s']:.0f}",
+                      " / ".join(f"{cpp[f'b{b}_t{t}']:.3f}" for t in THREADS for b in BATCHES),
+                      ratio]
+        else:
+            cells += ["not timed", "", "", ""]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def pareto_front(points: list[tuple[float, float]]) -> list[int]:
+    """Indices of the (cost, error) points no other point beats on both, cheapest first."""
+    order = sorted(range(len(points)), key=lambda i: points[i])
+    front, best = [], np.inf
+    for i in order:
+        if points[i][1] < best:
+            front.append(i)
+            best = points[i][1]
+    return front
+
+
+def plot_pareto(data_rows: list[Row], data: str, chosen: str | None, out: Path) -> Path | None:
+    """C++ ms per agent (batch 64, 1 thread) against validation minFDE, the front joined, today's
+    model a square and the chosen point a star."""
+    timed = [r for r in data_rows if r.cost]
+    if not timed:
+        return None
+    from matplotlib.figure import Figure
+
+    from gcf_rt.plot import save_figure
+
+    figure = Figure(figsize=(6.5, 4.2), layout="constrained")
+    axes = figure.add_subplot()
+    xy = [(cpp_cost(r), r.val["minFDE"]) for r in timed]
+    front = pareto_front(xy)
+    axes.plot([xy[i][0] for i in front], [xy[i][1] for i in front], color="0.7", zorder=1,
+              label="Pareto front")
+    for row, (x, y) in zip(timed, xy):
+        style = ({"marker": "*", "s": 160, "color": "tab:red"} if row.name == chosen else
+                 {"marker": "s", "s": 50, "color": "black"} if row.name.endswith(REFERENCE)
+                 else {"marker": "o", "s": 30, "color": "tab:blue"})
+        axes.scatter([x], [y], zorder=2, **style)
+        axes.annotate(row.name.split("-", 1)[1], (x, y), fontsize=7, xytext=(4, 3),
+                      textcoords="offset points")
+    axes.set(xlabel="C++ end to end, ms per agent (batch 64, 1 thread)",
+             ylabel="validation minFDE (m)", title=f"{data}: cost against accuracy")
+    axes.legend(loc="upper right", fontsize=8)
+    path = out / f"cost-pareto-{data}.png"
+    save_figure(figure, path, dpi=120)
+    return path
+
+
+CHOSEN: dict[str, str] = {}  # data set -> the point its shipped model takes (README's line)
+
+
+def summarize() -> str:
+    records, timing = trained(), latest_timing()
+    all_rows = rows(records, timing)
+    parts = [f"Timing: `{timing.get('command', 'not run yet')}` on "
+             f"{timing.get('machine', {}).get('cpu', '?')}, {timing.get('date', '')}; "
+             "per agent = the call's p50 divided by the batch.\n"]
+    for data in DATA:
+        data_rows = [r for r in all_rows if r.data == data]
+        if not data_rows:
+            continue
+        plot = plot_pareto(data_rows, data, CHOSEN.get(data), RECORDS)
+        parts.append(f"**{data}**" + (f" (plot: `{plot.relative_to(ROOT)}`)" if plot else "")
+                     + "\n\n" + table(data_rows))
+    text = "\n".join(parts)
+    accuracy_report.embed_in_readme(text, "studies/results/cost/", block=BLOCK[0],
+                                    command=BLOCK[1])
+    return text
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--time", action="store_true", help="time every trained point")
+    parser.add_argument("--summary", action="store_true", help="only write the tables")
+    parser.add_argument("--only", nargs="*", help="point names to train (default: all)")
+    parser.add_argument("--workers", type=int, default=1, help="points trained at a time")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
+    args = parser.parse_args()
+    if args.time:
+        print(time_all().relative_to(ROOT))
+    elif not args.summary:
+        todo = [p for p in POINTS if not record_path(p.name).is_file()
+                and (not args.only or p.name in args.only)]
+        print(f"{len(todo)} points to go", flush=True)
+        runner.run_all(todo, lambda p: train_point(p, args.threads), args.workers)
+    print(summarize())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,37 @@
+"""The checkpoints of the shipped models (`gcf_rt.registry` names them), which this package
+carries so that ``gcf train --init highway`` works wherever gcf is installed.
+
+``python -m gcf_train.shipped NAME`` prints ``<preset> <stem> <split>`` for scripts/ship_model.sh:
+the preset that makes the model, its file stem, and the split its figures are scored on (test,
+or validation where the preset trains on every recording and so has no test split).
+"""
+from __future__ import annotations
+
+import sys
+from importlib import resources
+from pathlib import Path
+
+from gcf_rt.registry import REGISTRY, registered
+
+CHECKPOINTS = resources.files("gcf_train").joinpath("checkpoints")
+
+
+def checkpoint_path(name: str) -> Path:
+    """The checkpoint a registered model was exported from (GcfError for another name)."""
+    return Path(str(CHECKPOINTS.joinpath(f"{registered(name).stem}.pt")))
+
+
+def is_shipped_name(value: str | Path) -> bool:
+    return str(value) in {entry.name for entry in REGISTRY}
+
+
+def score_split(name: str) -> str:
+    from gcf_train.config import load_config
+
+    data = load_config(registered(name).preset).data
+    return "val" if data.source == "eth_ucy" and data.held_out_scene == "all" else "test"
+
+
+if __name__ == "__main__":
+    entry = registered(sys.argv[1])
+    print(entry.preset, entry.stem, score_split(entry.name))
