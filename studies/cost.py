@@ -73,6 +73,7 @@ POINTS = [
     point("synth", "d64-lit-k50", d_model=64, mae_attention="literal", k_modes=50),
     point("synth", "d64-dot-k100-m40", d_model=64, preselect=40),
     point("synth", "d64-dot-k100-e1", d_model=64, encoder_layers=1),
+    point("synth", "d64-lit-k100-e1", d_model=64, mae_attention="literal", encoder_layers=1),
     point("synth", "d64-k100", "base", d_model=64),
     point("synth", "d64-k100-m30", "base", d_model=64, preselect=30),
     point("synth", "d96-dot-k100-m30", d_model=96, preselect=30),

@@ -7,8 +7,8 @@ velocity.
 Three small sets, each new to its pretrained model:
 - ``vehicles``: 3 minutes of the synthetic ``merge`` layout (the highway model trained on the
   ``mixed`` one), validated on 2 minutes and tested on 10 minutes of other seeds;
-- ``weave``: 4 minutes of the synthetic ``weave`` layout (an on-ramp and an off-ramp sharing one
-  auxiliary lane, which ``mixed`` never has), validated on 2 and tested on 4 minutes of other
+- ``weave``: 5 minutes of the synthetic ``weave`` layout (an on-ramp and an off-ramp sharing one
+  auxiliary lane, which ``mixed`` never has), validated on 1.5 and tested on 4 minutes of other
   seeds, every file as a tracker would deliver it (`TRACKER`: noisier, frames and short
   stretches missing);
 - ``pedestrians``: the first 10 % (in time) of crowds_zara01 trains, the next 5 % validates and
@@ -37,6 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from gcf_train.data.synth import Degradation
 from gcf_train.shipped import checkpoint_path
 from gcf_train.train import PRETRAINED_SCORE
 from studies import runner
@@ -63,10 +64,10 @@ EPOCH_PATIENCE = "train.patience_steps=0"
 ARMS = {"pretrained": Arm(False, False, []), "scratch": Arm(True, False, [EPOCH_PATIENCE]),
         # the preset's rule: patience stretched to train.patience_steps optimizer steps
         "scratch-steps": Arm(True, False, []),
+        "finetune": Arm(True, True, [], tuning=True),
         "init": Arm(True, True, [EPOCH_PATIENCE]),
         # a tenth of the preset's rate: small data moves a good start less far
-        "init-lr-1e-4": Arm(True, True, ["train.lr=1e-4", EPOCH_PATIENCE]),
-        "finetune": Arm(True, True, [], tuning=True)}
+        "init-lr-1e-4": Arm(True, True, ["train.lr=1e-4", EPOCH_PATIENCE])}
 
 
 class SmallSet(NamedTuple):
@@ -87,8 +88,12 @@ SETS = {
                             "models/zoo/zara1-gcf-s0.pt", []),
 }
 VEHICLE_SEEDS = {"train": (11, 180.0), "val": (111, 120.0), "test": (211, 600.0)}
-WEAVE_SEEDS = {"train": (12, 240.0), "val": (112, 120.0), "test": (212, 240.0)}
+WEAVE_SEEDS = {"train": (12, 300.0), "val": (112, 90.0), "test": (212, 240.0)}
 PEDESTRIAN_CUTS = {"train": (0.0, 0.10), "val": (0.10, 0.15), "test": (0.15, 1.0)}
+# What a vehicle tracker adds to the simulator's clean tracks (whose 5 cm of noise stay): 20 cm
+# more per coordinate, 5 % of the frames lost one by one, and per track a gap of 0.5-2 s every
+# 50 s on average (a vehicle is in view for 30 s, the median).
+TRACKER = Degradation(noise_m=0.2, drop_rate=0.05, gap_per_s=0.02, gap_s=(0.5, 2.0))
 
 
 def data_files(small: SmallSet) -> dict[str, Path]:
@@ -108,21 +113,12 @@ def _write_vehicles(files: dict[str, Path]) -> None:
         synth.write_tracks_csv(synth.simulate("merge", seed, duration), files[split])
 
 
-def _tracker():
-    """What a vehicle tracker adds to the simulator's clean tracks (its 5 cm of noise stay):
-    20 cm more noise per coordinate, 5 % of the frames lost one by one, and per track a gap of
-    0.5-2 s every 50 s on average (most vehicles are seen for 20-60 s)."""
-    from gcf_train.data.synth import Degradation
-
-    return Degradation(noise_m=0.2, drop_rate=0.05, gap_per_s=0.02, gap_s=(0.5, 2.0))
-
-
 def _write_weave(files: dict[str, Path]) -> None:
     from gcf_train.data import synth
 
     for split, (seed, duration) in WEAVE_SEEDS.items():
         clean = synth.simulate("weave", seed, duration)
-        synth.write_tracks_csv(synth.degrade(clean, _tracker(), seed), files[split])
+        synth.write_tracks_csv(synth.degrade(clean, TRACKER, seed), files[split])
 
 
 def _write_pedestrians(files: dict[str, Path]) -> None:

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gcf_rt import cli as runtime_cli
@@ -91,3 +92,27 @@ def test_memory_that_does_not_fit_is_one_line_and_exit_2(capsys):
     assert exit_.value.exit_code == EXIT_BAD_INPUT
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith("gcf-rt: error: out of memory: Unable to allocate 9.1 GiB")
+
+
+def test_an_allocation_onnxruntime_cannot_make_is_one_line_naming_the_batch(tmp_path):
+    """onnxruntime's own failure (here: the allocation a huge N_max needs) reaches the CLIs as
+    a GcfError naming the model and the batch, not an onnxruntime traceback."""
+    from gcf_rt.errors import GcfError
+    from gcf_rt.predictor import Predictor
+
+    predictor = Predictor("highway", threads=1)
+
+    class FailingSession:
+        def __getattr__(self, name):
+            return getattr(predictor._session, name)
+
+        def run(self, *args):
+            raise RuntimeError("[ONNXRuntimeError] : 6 : RUNTIME_EXCEPTION : Failed to "
+                               "allocate memory for requested buffer of size 9663676416")
+
+    predictor._session = FailingSession()
+    history = np.cumsum(np.ones((3, predictor.metadata.t_obs, 2)), axis=1)
+    with pytest.raises(GcfError, match="could not run a batch of 3 scenes: .*Failed to allocate"
+                       ) as err:
+        predictor.predict(history)
+    assert err.value.path == predictor.model_path and "\n" not in str(err.value)

@@ -234,17 +234,18 @@ def accuracy(outputs: tuple[np.ndarray, np.ndarray], val: NormalizedScenes) -> d
 
 def speedups(fp32: ort.InferenceSession, int8: ort.InferenceSession,
              val: NormalizedScenes) -> dict[int, float]:
-    """fp32's median run time over the twin's at each `TIMED_RUNS` batch size; the two run in
-    turn, so that a load that comes and goes weighs on both."""
+    """fp32's median run time over the twin's at each `TIMED_RUNS` batch size. The two run in
+    turn, in the order fp32, int8, int8, fp32, ..., so that a load that drifts, or that comes
+    every other run (another process's time slices), weighs on both alike."""
     speedup = {}
     for batch, runs in TIMED_RUNS:
         feed = {name: array[:batch] for name, array in model_feed(val).items()}
         times = np.zeros((runs + 2, 2))  # the first two runs warm the arenas
         for run in range(runs + 2):
-            for column, model in enumerate((fp32, int8)):
-                start = time.perf_counter()
-                model.run(None, feed)
-                times[run, column] = time.perf_counter() - start
+            for column in (0, 1) if run % 2 == 0 else (1, 0):
+                start = time.thread_time()
+                (fp32, int8)[column].run(None, feed)
+                times[run, column] = time.thread_time() - start
         fp32_time, int8_time = np.median(times[2:], axis=0)
         speedup[batch] = float(fp32_time / int8_time)
     return speedup

@@ -1,4 +1,5 @@
-"""The fine-tuning study's bookkeeping: an arm made from an older pretrained checkpoint is rerun."""
+"""The fine-tuning study's bookkeeping: an arm made from an older pretrained checkpoint is rerun;
+the arms' command lines; what a record keeps of its run folder, and the table and plot of it."""
 from __future__ import annotations
 
 import hashlib
@@ -15,7 +16,7 @@ def finetune(tmp_path, monkeypatch):
     """The study module, its paths and sets pointed at a temporary folder."""
     monkeypatch.setattr(study, "ROOT", tmp_path)
     monkeypatch.setattr(study, "RESULTS", tmp_path / "results")
-    small = study.SmallSet("tiny", "synth", "pretrained.pt", [])
+    small = study.SmallSet("tiny", "synth", "finetune-highway", "pretrained.pt", [])
     monkeypatch.setattr(study, "SETS", {"tiny": small})
     (tmp_path / "results").mkdir()
     (tmp_path / "pretrained.pt").write_bytes(b"v1")
@@ -60,3 +61,52 @@ def test_stale_arm_restarts_from_an_empty_run_folder(finetune, tmp_path, monkeyp
     record = json.loads(finetune.record_path("tiny", "init").read_text())
     assert record["pretrained_sha256"] == hashlib.sha256(b"v1").hexdigest()
     assert finetune.is_current("tiny", "init")
+
+
+@pytest.fixture
+def fake_files(finetune, monkeypatch):
+    monkeypatch.setattr(finetune, "data_files", lambda small: {
+        split: Path(f"{split}.csv") for split in ("train", "val", "test")})
+    return finetune
+
+
+def test_scratch_arms_differ_only_in_the_stopping_rule(fake_files):
+    small = fake_files.SETS["tiny"]
+    old, new = (fake_files.commands(small, arm)[0] for arm in ("scratch", "scratch-steps"))
+    assert "train.patience_steps=0" in old and "train.patience_steps=0" not in new
+    at = old.index("train.patience_steps=0")
+    assert old[:at - 1] + old[at + 1:] == [a.replace("scratch-steps", "scratch") for a in new]
+    assert "--init" not in new
+
+
+def test_finetune_arm_warm_starts_with_the_tuning_preset(fake_files):
+    tuned = fake_files.commands(fake_files.SETS["tiny"], "finetune")[0]
+    assert tuned[tuned.index("--config") + 1] == "finetune-highway"
+    assert tuned[-2:] == ["--init", "pretrained.pt"]
+
+
+def test_training_facts_and_the_summary_read_a_run_folder(finetune, tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    fde = [2.0, 1.5, 1.7, 1.6]
+    (run_dir / "metrics.jsonl").write_text("".join(
+        json.dumps({"epoch": i + 1, "val_minADE": f / 2, "val_minFDE": f}) + "\n"
+        for i, f in enumerate(fde)))
+    (run_dir / "config.json").write_text(json.dumps({"train": {"epochs": 30}}))
+    (run_dir / "pretrained.json").write_text(json.dumps({"val": {"minADE": 0.6, "minFDE": 1.2}}))
+    facts = finetune.training_facts(run_dir)
+    assert (facts["epochs"], facts["budget"], facts["best_epoch"]) == (4, 30, 2)
+    assert [c["minFDE"] for c in facts["curve"]] == fde and facts["pretrained_val"]["minFDE"] == 1.2
+    assert finetune.training_facts(tmp_path / "never-trained") == {"epochs": 0}
+
+    test = {"gcf": {"minADE": 0.5, "minFDE": 1.0}, "cv": {"minADE": 2.0, "minFDE": 5.0},
+            "samples": 99}
+    v1 = hashlib.sha256(b"v1").hexdigest()
+    write_record(finetune, "finetune", test=test, pretrained_sha256=v1, **facts)
+    write_record(finetune, "pretrained", test=test, epochs=0, pretrained_sha256=v1)
+    rows = finetune.summary().splitlines()
+    # the pretrained arm's validation score is the warm start's score of it
+    assert rows[2].startswith("| tiny | pretrained | - | - | 1.200 | 0.500 | 1.000 |")
+    assert rows[3].startswith("| tiny | finetune | 4 (early) | 2 | 1.500 | 0.500 | 1.000 |")
+    plot = finetune.plot_curves("tiny")
+    assert plot == finetune.RESULTS / "tiny-val.png" and plot.read_bytes()[:4] == b"\x89PNG"

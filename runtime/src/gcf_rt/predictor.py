@@ -8,7 +8,7 @@ import numpy as np
 
 from gcf_rt.contract import (NEIGHBOR_OBS, OUTPUT_NAMES, TARGET_OBS, check_top_k, input_shapes,
                              model_feed)
-from gcf_rt.errors import GcfError
+from gcf_rt.errors import GcfError, one_line
 from gcf_rt.explain import Explanation, explain
 from gcf_rt.registry import resolve_model
 from gcf_rt.results import Prediction, TensorInfo, TrackPrediction, TrackStream
@@ -225,8 +225,15 @@ class Predictor:
         # Far-out histories can overflow float32 in the target frame; refuse rather than guess.
         for name in (TARGET_OBS, NEIGHBOR_OBS):
             require_finite(feed[name], f"{name} in the target frame (float32)", scenes, dt)
-        trajectories, probabilities, modes, *maps = self._session.run(
-            [*OUTPUT_NAMES, *extra], feed, self._run_options)
+        try:
+            trajectories, probabilities, modes, *maps = self._session.run(
+                [*OUTPUT_NAMES, *extra], feed, self._run_options)
+        except MemoryError:
+            raise
+        except Exception as err:  # onnxruntime's own types: Fail, RuntimeException, ...
+            # most often an allocation the model's sizes (N_max, batch) cannot get
+            raise GcfError(f"onnxruntime could not run a batch of {len(scenes)} scenes: "
+                           f"{one_line(str(err))}", path=self.model_path) from None
         self._check_outputs(len(scenes), k, trajectories, probabilities, modes)
         require_finite(trajectories, "model trajectories", scenes, dt)
         require_finite(probabilities, "model probabilities", scenes, dt)
