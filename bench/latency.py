@@ -1,14 +1,13 @@
 """Latency on 2 pinned cores: torch eager, raw onnxruntime, gcf_rt end to end, C++ end to end,
-dynamic and static int8, the arena settings, against the FLOP bound. One run measures
-everything, so that ratios compare like with like.
+int8, the arena settings, against the FLOP bound, and the edge budget: the share of one core that
+N agents predicted at 10 Hz take. One run measures everything, so that ratios compare like with
+like.
 
     python -m bench.latency            # writes bench/results/latency-<date>.json and prints tables
-    python -m bench.latency --quick    # fewer iterations (smoke check, not for quoting)
+    python -m bench.latency --quick    # fewer iterations per figure (medians of fewer calls)
 
-Models: the shipped GCF export (`highway`, from its checkpoint in gcf_train) and a Base
-model of the same size exported the same way. The Base weights are untrained (the shipped
-modes, random init): latency does not depend on weight values, and this saves a training run.
-Static int8 twins are calibrated here (on the checkpoint's validation scenes), never shipped.
+Models: every shipped model (`gcf_rt.registry`) as its fp32 export and its shipped (static)
+int8 twin, each beside the checkpoint it was exported from.
 """
 from __future__ import annotations
 
@@ -16,22 +15,21 @@ import argparse
 import datetime as dt
 import json
 import resource
-import shutil
 import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
 import torch
 
+from gcf_rt.atomic import AtomicFile
 from gcf_rt.contract import model_feed
 from gcf_rt.predictor import Predictor
 from gcf_rt.scene import normalize
-from gcf_rt.registry import registered
+from gcf_rt.registry import REGISTRY, Twin
 from gcf_rt.session import Arena
 from gcf_train.shipped import checkpoint_path
 
@@ -40,10 +38,11 @@ from bench.timing import (ROOT, THREADS, flops_per_scene, gemm_rates, machine_in
                           pin_to_two_cores, run_cpp, time_calls)
 
 RESULTS = ROOT / "bench" / "results"
-CHECKPOINT = checkpoint_path("highway")
 CPP_ARENA_RSS = ROOT / "cpp" / "build" / "bench" / "gcf_arena_rss"
 BATCHES = (1, 16, 64, 256)
-PRECISIONS = ("fp32", "int8", "int8-static")
+PRECISIONS = ("fp32", "int8")
+# The edge budget: a vehicle predicts every tracked agent at this rate, in one batch per cycle.
+RATE_HZ, FLEETS = 10.0, (10, 50, 100)
 RSS_BATCHES = (1, 64, 256)
 
 
@@ -132,40 +131,21 @@ def arena_rss(path: Path) -> list[dict]:
     return rows
 
 
-def build_models(tmp: Path) -> dict[str, dict]:
-    """The shipped GCF export and a same-size Base export, each with a dynamic int8 twin and a
-    static int8 twin calibrated on the shipped checkpoint's validation scenes."""
-    from gcf_export.export import validation_scenes, write_exports
-    from gcf_export.quantize import quantize_static_twin
-    from gcf_export.writer import DEFAULT_OPSET
+def build_models() -> dict[str, dict]:
+    """Every installed shipped model: its fp32 file, its int8 twin, its checkpoint's torch model
+    (for eager timing and FLOPs) and its metadata."""
     from gcf_rt.session import read_metadata
     from gcf_train.checkpoint import load_checkpoint
-    from gcf_train.model import GContextFormer
 
-    ckpt = load_checkpoint(CHECKPOINT)
-    shipped = registered("highway").path()
-    meta = read_metadata(str(shipped))
-    _, calibration = validation_scenes(ckpt, meta.n_max)
-    gcf = ckpt.model.eval()
-    gcf.set_temperature(meta.temperature)  # as shipped
-    torch.manual_seed(0)
-    base_cfg = replace(ckpt.config.model, encoder="standard", decoder="standard")
-    base = GContextFormer(base_cfg, ckpt.spec, ckpt.model.modes.clone()).eval()
-    base_meta = replace(meta, variant="base", checkpoint_sha256="untrained-latency-twin")
     models = {}
-    for name, model, model_meta in (("gcf", gcf, meta), ("base", base, base_meta)):
-        # Both twins of each model, whichever one ships; each is written beside its own copy
-        # of the fp32 file (a twin takes the name <stem>.int8.onnx).
-        fp32 = tmp / "dynamic" / f"{name}.onnx"
-        fp32.parent.mkdir(exist_ok=True)
-        dynamic = write_exports(model, model_meta, fp32, DEFAULT_OPSET, "int8")
-        static_fp32 = tmp / "static" / f"{name}.onnx"
-        static_fp32.parent.mkdir(exist_ok=True)
-        shutil.copyfile(fp32, static_fp32)
-        models[name] = {"torch": model, "fp32": shipped if name == "gcf" else fp32,
-                        "int8": dynamic,
-                        "int8-static": quantize_static_twin(static_fp32, model_meta, calibration),
-                        "meta": model_meta}
+    for entry in REGISTRY:
+        if not entry.path().is_file():
+            continue
+        meta = read_metadata(str(entry.path()))
+        torch_model = load_checkpoint(checkpoint_path(entry.name)).model.eval()
+        torch_model.set_temperature(meta.temperature)  # as shipped
+        models[entry.name] = {"torch": torch_model, "fp32": entry.path(),
+                              "int8": entry.path(Twin.INT8), "meta": meta}
     return models
 
 
@@ -190,7 +170,7 @@ def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None
                     return
                 rows.append({"model": name, "path": path, "threads": threads, "batch": batch,
                              **stats, "p50_ms_per_scene": stats["p50_ms"] / batch})
-                print(f"{name:5s} t={threads} B={batch:<4d} {path:30s} p50 {stats['p50_ms']:8.3f}"
+                print(f"{name:17s} t={threads} B={batch:<4d} {path:30s} p50 {stats['p50_ms']:8.3f}"
                       f" ms  p99 {stats['p99_ms']:8.3f} ms", flush=True)
 
             with torch.inference_mode():
@@ -218,19 +198,19 @@ def measure_model(name: str, m: dict, budget_s: float, rows: list[dict]) -> None
 
 
 def ratios(rows: list[dict], flops: dict[str, float], gemm: dict) -> list[dict]:
-    """The ratios of the issue, each from figures of this one run."""
+    """The ratios of the issue, each from figures of this one run; ``gemm`` per model (its own
+    GEMM shapes) and thread count."""
     p50 = {(r["model"], r["path"], r["threads"], r["batch"]): r["p50_ms"] for r in rows}
     out = []
     for (model, path, threads, batch), value in p50.items():
         if path != "ort run fp32":
             continue
         key = lambda p: p50.get((model, p, threads, batch))  # noqa: E731
-        bound_ms = flops[model] * batch / (gemm[threads]["effective_gflops"] * 1e9) * 1e3
+        bound_ms = flop_bound_ms(flops[model], batch, gemm[model][threads])
         row = {"model": model, "threads": threads, "batch": batch,
                "ort_vs_eager": key("torch eager") / value,
                "python_overhead": key("gcf_rt e2e fp32") / value - 1.0,
                "int8_speedup": value / key("ort run int8"),
-               "int8_static_speedup": value / key("ort run int8-static"),
                "flop_bound_ms": bound_ms, "ort_over_bound": value / bound_ms}
         if key("cpp e2e fp32") is not None:
             row["cpp_overhead_vs_python_run"] = key("cpp e2e fp32") / value - 1.0
@@ -240,9 +220,41 @@ def ratios(rows: list[dict], flops: dict[str, float], gemm: dict) -> list[dict]:
     return out
 
 
+def flop_bound_ms(flops_per_scene: float, batch: int, gemm: dict) -> float:
+    """What a batch would take at numpy's GEMM rate for the model's shapes."""
+    return flops_per_scene * batch / (gemm["effective_gflops"] * 1e9) * 1e3
+
+
+def fleet_batch(agents: int) -> int:
+    """The measured batch whose per-scene time stands for a cycle of ``agents`` (runs are at
+    most 64 scenes, the runtimes' default max_batch)."""
+    return next(b for b in BATCHES if b >= min(agents, 64))
+
+
+def edge_budget(rows: list[dict], flops: dict[str, float], gemm: dict) -> list[dict]:
+    """The share of one core that predicting N agents at 10 Hz takes: ``RATE_HZ * N * ms per
+    agent * threads / 1000`` (a core-second per second is one whole core), from the C++ end to
+    end of this run, fp32 and int8, beside the FLOP bound's share."""
+    p50 = {(r["model"], r["path"], r["threads"], r["batch"]): r["p50_ms_per_scene"] for r in rows}
+    out = []
+    for model in dict.fromkeys(r["model"] for r in rows):
+        for threads in THREADS:
+            for agents in FLEETS:
+                batch = fleet_batch(agents)
+                share = lambda ms: RATE_HZ * agents * ms * threads / 1e3  # noqa: E731
+                row = {"model": model, "threads": threads, "agents": agents, "batch": batch,
+                       "bound": share(flop_bound_ms(flops[model], 1, gemm[model][threads]))}
+                for precision in PRECISIONS:
+                    ms = p50.get((model, f"cpp e2e {precision}", threads, batch))
+                    if ms is not None:
+                        row[precision] = share(ms)
+                out.append(row)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="short budgets (not for quoting)")
+    parser.add_argument("--quick", action="store_true", help="short budgets per figure")
     parser.add_argument("--markdown", type=Path, help="only print bench/README.md's tables from "
                         "this result JSON")
     args = parser.parse_args()
@@ -252,50 +264,52 @@ def main() -> None:
     budget = 0.3 if args.quick else 1.5
     cores = pin_to_two_cores()
     result: dict = {"date": dt.datetime.now().isoformat(timespec="seconds"),
-                    "machine": machine_info(cores), "budget_s_per_measure": budget}
+                    "machine": machine_info(cores), "budget_s_per_measure": budget,
+                    "command": " ".join(["python -m bench.latency", *sys.argv[1:]])}
     rows: list[dict] = []
-    with tempfile.TemporaryDirectory() as tmp:
-        models = build_models(Path(tmp))
-        flops = {}
-        for name, m in models.items():
-            meta = m["meta"]
-            targets, candidates = synthetic_world_scenes(64, meta.t_obs, 24)
-            norm = normalize(Predictor(m["fp32"]).scenes_from_arrays(targets, candidates))
-            tensors = tuple(torch.from_numpy(a) for a in model_feed(norm).values())
-            flops[name] = flops_per_scene(m["torch"], tensors, meta.top_k)
-            load = []
-            for _ in range(5):
-                tic = time.perf_counter()
-                Predictor(m["fp32"], threads=2)
-                load.append(time.perf_counter() - tic)
-            result.setdefault("load_ms", {})[name] = float(np.median(load) * 1e3)
-            measure_model(name, m, budget, rows)
-        gcf = models["gcf"]
-        feeds_by_batch = {}
-        for batch in (1, 64):
-            t, c = synthetic_world_scenes(batch, gcf["meta"].t_obs, 24, seed=batch)
-            feeds_by_batch[batch] = model_feed(normalize(Predictor(gcf["fp32"]).scenes_from_arrays(
-                t, c)))
-        result["settings_sweep"] = settings_sweep(gcf["fp32"], feeds_by_batch,
-                                                  0.2 if args.quick else 0.6)
-        result["profile_batch64_2threads"] = profile_ops(gcf["fp32"], feeds_by_batch[64], 2)
-        result["arena_rss_mib"] = arena_rss(gcf["fp32"])
-        result["peak_rss_mib"] = {"bench_process": resource.getrusage(
-            resource.RUSAGE_SELF).ru_maxrss / 1024}
-        model_cfg = gcf["torch"].config
-    result["gemm"] = gemm_rates(model_cfg.d_model, model_cfg.k_modes, model_cfg.ffn_mult)
+    models = build_models()
+    flops, gemm = {}, {}
+    for name, m in models.items():
+        meta, cfg = m["meta"], m["torch"].config
+        targets, candidates = synthetic_world_scenes(64, meta.t_obs, 24)
+        norm = normalize(Predictor(m["fp32"]).scenes_from_arrays(targets, candidates))
+        tensors = tuple(torch.from_numpy(a) for a in model_feed(norm).values())
+        flops[name] = flops_per_scene(m["torch"], tensors, meta.top_k)
+        gemm[name] = gemm_rates(cfg.d_model, cfg.preselect or cfg.k_modes, cfg.ffn_mult)
+        load = []
+        for _ in range(5):
+            tic = time.perf_counter()
+            Predictor(m["fp32"], threads=2)
+            load.append(time.perf_counter() - tic)
+        result.setdefault("load_ms", {})[name] = float(np.median(load) * 1e3)
+        measure_model(name, m, budget, rows)
+    default = models["highway"]
+    feeds_by_batch = {}
+    for batch in (1, 64):
+        t, c = synthetic_world_scenes(batch, default["meta"].t_obs, 24, seed=batch)
+        feeds_by_batch[batch] = model_feed(normalize(
+            Predictor(default["fp32"]).scenes_from_arrays(t, c)))
+    result["settings_sweep"] = settings_sweep(default["fp32"], feeds_by_batch,
+                                              0.2 if args.quick else 0.6)
+    result["profile_batch64_2threads"] = profile_ops(default["fp32"], feeds_by_batch[64], 2)
+    result["arena_rss_mib"] = arena_rss(default["fp32"])
+    result["peak_rss_mib"] = {"bench_process": resource.getrusage(
+        resource.RUSAGE_SELF).ru_maxrss / 1024}
+    result["gemm"] = gemm
     result["flops_per_scene"] = flops
     result["measurements"] = rows
-    result["ratios"] = ratios(rows, flops, result["gemm"])
+    result["ratios"] = ratios(rows, flops, gemm)
+    result["edge_budget"] = edge_budget(rows, flops, gemm)
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / f"latency-{dt.date.today().isoformat()}.json"
-    out.write_text(json.dumps(result, indent=1) + "\n")
+    with AtomicFile(out) as stream:
+        stream.write(json.dumps(result, indent=1) + "\n")
     print_summary(result)
     print(f"wrote {out}")
 
 
 TABLE_PATHS = ("torch eager", "ort run fp32", "gcf_rt e2e fp32", "cpp e2e fp32", "ort run int8",
-               "cpp e2e int8", "ort run int8-static", "cpp e2e int8-static")
+               "cpp e2e int8")
 
 
 def markdown_tables(result: dict) -> str:
@@ -319,16 +333,23 @@ def markdown_tables(result: dict) -> str:
         out.append("")
     out += ["**Ratios** (same run)", "",
             "| model | threads | batch | Python overhead | C++ overhead (vs its Run) | int8 "
-            "speed-up (dynamic / static) | FLOP bound ms | ORT / bound | C++ / bound |",
+            "speed-up | FLOP bound ms | ORT / bound | C++ / bound |",
             "|---|---|---|---|---|---|---|---|---|"]
     for r in result["ratios"]:
         cpp_overhead = r.get("cpp_overhead_vs_cpp_run", float("nan"))
         out.append(f"| {r['model']} | {r['threads']} | {r['batch']} | "
                    f"{r['python_overhead']:+.1%} | {cpp_overhead:+.1%} | "
-                   f"{r['int8_speedup']:.2f}x / {r['int8_static_speedup']:.2f}x | "
+                   f"{r['int8_speedup']:.2f}x | "
                    f"{r['flop_bound_ms']:.3f} | {r['ort_over_bound']:.2f}x | "
                    f"{r.get('cpp_over_bound', float('nan')):.2f}x |")
-    out += ["", "**Arena** (GCF fp32, MB of RSS: peak / held between calls)", "",
+    out += ["", "**Edge budget**: share of one core for N agents predicted at 10 Hz (C++ end to "
+            "end; FLOP bound beside it)", "",
+            "| model | threads | N agents | fp32 | int8 | FLOP bound |", "|---|---|---|---|---|---|"]
+    for r in result["edge_budget"]:
+        out.append(f"| {r['model']} | {r['threads']} | {r['agents']} | "
+                   + " | ".join(f"{r[k]:.0%}" if k in r else "-"
+                                for k in ("fp32", "int8", "bound")) + " |")
+    out += ["", "**Arena** (highway fp32, MB of RSS: peak / held between calls)", "",
             "| runtime | arena | " + " | ".join(f"batch {b}" for b in RSS_BATCHES) + " |",
             "|---|---|" + "---|" * len(RSS_BATCHES)]
     rss = {(r["runtime"], r["arena"], r["batch"]): r for r in result["arena_rss_mib"]}
@@ -350,13 +371,16 @@ def print_summary(result: dict) -> None:
     for threads, g in result["gemm"].items():
         print(f"numpy GEMM, {threads} thread(s): {g['effective_gflops']:.0f} GFLOP/s "
               f"({g['blas'][0]['architecture'] if g['blas'] else '?'})")
-    print("\nmodel thr batch  ort/eager  py-overhead  int8-speedup  static-int8  ort/bound  "
+    print("\nmodel             thr batch  ort/eager  py-overhead  int8-speedup  ort/bound  "
           "cpp/bound")
     for r in result["ratios"]:
-        print(f"{r['model']:5s} {r['threads']:3d} {r['batch']:5d} {r['ort_vs_eager']:9.2f}x "
+        print(f"{r['model']:17s} {r['threads']:3d} {r['batch']:5d} {r['ort_vs_eager']:9.2f}x "
               f"{r['python_overhead']:+11.1%} {r['int8_speedup']:12.2f}x "
-              f"{r['int8_static_speedup']:11.2f}x {r['ort_over_bound']:9.2f}x"
-              f" {r.get('cpp_over_bound', float('nan')):9.2f}x")
+              f"{r['ort_over_bound']:9.2f}x {r.get('cpp_over_bound', float('nan')):9.2f}x")
+    print("\nedge budget: share of one core for N agents at 10 Hz (C++ fp32 / int8 / bound)")
+    for r in result["edge_budget"]:
+        print(f"{r['model']:17s} t={r['threads']} N={r['agents']:3d}  "
+              + " / ".join(f"{r[k]:.0%}" if k in r else "-" for k in ("fp32", "int8", "bound")))
     print("\narena   batch  runtime  peak RSS MB  RSS between calls MB")
     for r in result["arena_rss_mib"]:
         print(f"{r['arena']:7s} {r['batch']:5d}  {r['runtime']:7s} {r['peak_rss_mb']:11.1f} "

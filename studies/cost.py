@@ -116,7 +116,7 @@ def checkpoint_of(name: str) -> Path:
         if data == "synth":
             from gcf_train.shipped import checkpoint_path
 
-            return checkpoint_path("highway")
+            return checkpoint_path("highway-large")  # the shipped model before this study
         return ROOT / "models" / "zoo" / f"{data}-gcf-s0.pt"
     return ROOT / RUNS / name / "best.pt"
 
@@ -258,7 +258,9 @@ def plot_pareto(data_rows: list[Row], data: str, chosen: str | None, out: Path) 
     return path
 
 
-CHOSEN: dict[str, str] = {}  # data set -> the point its shipped model takes (README's line)
+# The point each data set's shipped model takes, chosen on the front (studies/README.md, "Cost
+# and accuracy"): the cheapest point within 2 % of today's validation minFDE.
+CHOSEN: dict[str, str] = {"synth": "synth-gcf-d64-dot-k100"}
 
 
 def summarize() -> str:

@@ -37,9 +37,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from gcf_train.checkpoint import load_checkpoint
+from gcf_train.config import load_config
 from gcf_train.data.synth import Degradation
 from gcf_train.shipped import checkpoint_path
-from gcf_train.train import PRETRAINED_SCORE
+from gcf_train.train import PRETRAINED_SCORE, SCENE_FIELDS, WEIGHT_FIELDS
 from studies import runner
 from studies.runner import ROOT
 
@@ -153,17 +155,28 @@ def commands(small: SmallSet, arm: str) -> list[list[str]]:
                 str(files["test"]), "--json", str(run_dir / "test.json")]
     if not recipe.trains:
         return [evaluate]
+    preset = small.tuning_preset if recipe.tuning else small.preset
+    shape = fit_pretrained(preset, ROOT / small.pretrained) if recipe.warm_start else []
     sets = ["data.source=csv", f"data.name={small.name}",
             f"data.train_files=[\"{files['train']}\"]", f"data.val_files=[\"{files['val']}\"]",
             f"data.test_files=[\"{files['test']}\"]", *small.overrides, *recipe.overrides,
-            "train.threads=1"]  # two arms train side by side on 2 cores
-    preset = small.tuning_preset if recipe.tuning else small.preset
+            *shape, "train.threads=1"]  # two arms train side by side on 2 cores
     train = ["python", "-m", "gcf_cli", "train", "--config", preset,
              "--out", str(run_dir), "--resume", "--no-progress",
              *[a for o in sets for a in ("--set", o)]]
     if recipe.warm_start:
         train += ["--init", small.pretrained]
     return [train, evaluate]
+
+
+def fit_pretrained(preset: str, checkpoint: Path) -> list[str]:
+    """The overrides that give a preset the pretrained model's shape, which --init requires (a
+    warm start of the d = 128 synth recipe from the shipped d = 64 ``highway``, say)."""
+    ours, theirs = load_config(preset), load_checkpoint(checkpoint).config
+    fields = [("model", n) for n in WEIGHT_FIELDS] + [("scene", n) for n in SCENE_FIELDS]
+    return [f"{section}.{name}={json.dumps(getattr(getattr(theirs, section), name))}"
+            for section, name in fields
+            if getattr(getattr(ours, section), name) != getattr(getattr(theirs, section), name)]
 
 
 def record_path(name: str, arm: str) -> Path:
@@ -192,12 +205,16 @@ def run_arm(job: tuple[str, str]) -> str:
     run_dir = ROOT / RUNS / f"{name}-{arm}"
     if record_path(name, arm).is_file():  # stale: --resume would continue the old start
         shutil.rmtree(run_dir, ignore_errors=True)
+    start = pretrained_sha256(small) if ARMS[arm].uses_pretrained else None
     wall = runner.run_logged(cmds, run_dir / "run.log")
+    if start is not None and pretrained_sha256(small) != start:
+        raise RuntimeError(f"{name}-{arm}: {small.pretrained} changed while the arm ran; its "
+                           f"record would name the wrong model (rm -r {run_dir} and rerun)")
     test = json.loads((run_dir / "test.json").read_text())
     record = {"set": name, "arm": arm, "commands": [" ".join(c) for c in cmds],
               "wall_s": wall, "test": test, **training_facts(run_dir)}
-    if ARMS[arm].uses_pretrained:
-        record["pretrained_sha256"] = pretrained_sha256(small)
+    if start is not None:
+        record["pretrained_sha256"] = start
     runner.write_record(record_path(name, arm), record)
     return f"done {name}-{arm}"
 
@@ -267,6 +284,7 @@ def plot_curves(name: str) -> Path | None:
     if not curves:
         return None
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FormatStrFormatter
 
     from gcf_rt.plot import save_figure
 
@@ -274,7 +292,10 @@ def plot_curves(name: str) -> Path | None:
     axes = figure.add_subplot()
     for i, (arm, r) in enumerate(curves.items()):
         epochs, fde = zip(*((c["epoch"], c["minFDE"]) for c in r["curve"]))
-        axes.plot(epochs, fde, color=f"C{i}", label=f"{arm} (stopped {stopped(r)})")
+        # wide and pale: the two rules train alike until the old one stops, so one would hide
+        # the other
+        wide = {"linewidth": 4, "alpha": 0.4} if arm == "scratch" else {"linewidth": 1.5}
+        axes.plot(epochs, fde, color=f"C{i}", label=f"{arm}: {stopped(r)}", **wide)
         axes.scatter([r["best_epoch"]], [min(fde)], color=f"C{i}", marker="*", s=90, zorder=3)
     pretrained = next((r["pretrained_val"] for r in curves.values() if "pretrained_val" in r),
                       None)
@@ -283,6 +304,8 @@ def plot_curves(name: str) -> Path | None:
                      label="pretrained, as it is")
     axes.set(xlabel="epoch", ylabel="validation minFDE@20 (m)", yscale="log",
              title=f"{name}: validation curves (star: the selected epoch)")
+    for axis in (axes.yaxis.set_major_formatter, axes.yaxis.set_minor_formatter):
+        axis(FormatStrFormatter("%.2g"))  # metres, not powers of ten
     axes.legend(fontsize=7)
     path = RESULTS / f"{name}-val.png"
     save_figure(figure, path, dpi=110)

@@ -92,11 +92,15 @@ def test_the_verdict_names_the_gain_when_tuning_beats_the_pretrained_model(tmp_p
 def test_init_by_registry_name_reaches_the_shape_check(tmp_path):
     """``--init highway`` finds the shipped checkpoint; the smoke preset's model is smaller, so
     the warm start is refused naming the field, before any training."""
+    from gcf_train.checkpoint import load_checkpoint
+    from gcf_train.shipped import checkpoint_path
+
+    width = load_checkpoint(checkpoint_path("highway")).config.model.d_model
     result = runner.invoke(app, ["train", "--config", "smoke", "--out", str(tmp_path / "x"),
                                  "--no-progress", "--init", "highway"])
     assert result.exit_code == 2, result.output
-    assert "--init: the checkpoint has model.d_model=128, the config 32" in result.output
-    assert "gcf_synth.pt" in result.output
+    assert f"--init: the checkpoint has model.d_model={width}, the config 32" in result.output
+    assert checkpoint_path("highway").name in result.output
 
 
 def test_data_synth_writes_a_track_csv(tmp_path):

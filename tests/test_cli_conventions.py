@@ -116,3 +116,18 @@ def test_an_allocation_onnxruntime_cannot_make_is_one_line_naming_the_batch(tmp_
                        ) as err:
         predictor.predict(history)
     assert err.value.path == predictor.model_path and "\n" not in str(err.value)
+
+
+def test_export_says_in_its_own_words_what_quantization_did(smoke_run, tmp_path, capfd):
+    """onnxruntime's quantizer advice (pre-processing, a web address) and its calibration steps
+    never reach the user; the export's own int8 lines do."""
+    from typer.testing import CliRunner
+
+    from gcf_cli import app
+
+    result = CliRunner().invoke(app, ["export", "--ckpt", str(smoke_run / "best.pt"), "--out",
+                                      str(tmp_path / "m.onnx"), "--quantize", "int8"])
+    seen = result.output + "".join(capfd.readouterr())
+    assert result.exit_code == 0, seen
+    assert "int8 (static QDQ)" in seen and "top mode vs fp32" in seen
+    assert "pre-processing" not in seen and "http" not in seen and "histogram" not in seen

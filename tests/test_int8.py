@@ -13,7 +13,7 @@ from gcf_cli import app
 from gcf_export import quantize as int8
 from gcf_export.export import export, validation_scenes
 from gcf_export.fuse import optimized_graph
-from gcf_export.verify import BATCH_TOLERANCE, session
+from gcf_export.verify import session
 from gcf_rt.contract import TRAJECTORIES, model_feed
 from gcf_rt.errors import GcfError
 from gcf_rt.session import read_metadata
@@ -45,9 +45,9 @@ def val(smoke_run, static):
     return validation_scenes(load_checkpoint(smoke_run / "best.pt"), static.metadata.n_max)[0]
 
 
-def _alone_and_together(path, val, optimized: bool) -> tuple[np.ndarray, np.ndarray]:
+def _alone_and_together(path, val) -> tuple[np.ndarray, np.ndarray]:
     """Trajectories of 64 scenes run as one batch, and each run alone."""
-    model = session(path, optimized)
+    model = session(path)
     feed = {k: v[:64] for k, v in model_feed(val).items()}
     together = model.run([TRAJECTORIES], feed)[0]
     alone = np.concatenate([model.run([TRAJECTORIES], {k: v[i:i + 1] for k, v in feed.items()})[0]
@@ -58,24 +58,24 @@ def _alone_and_together(path, val, optimized: bool) -> tuple[np.ndarray, np.ndar
 def test_default_int8_is_static_and_independent_of_batch_mates(static, val):
     assert static.int8_accuracy.method == int8.STATIC
     assert read_metadata(str(static.int8_path)).precision == "int8-static"
-    alone, together = _alone_and_together(static.int8_path, val, optimized=False)
-    np.testing.assert_allclose(alone, together, rtol=0, atol=1e-5)  # float rounding only
-    alone, together = _alone_and_together(static.int8_path, val, optimized=True)
-    np.testing.assert_allclose(alone, together, rtol=0, atol=BATCH_TOLERANCE)
+    alone, together = _alone_and_together(static.int8_path, val)
+    np.testing.assert_allclose(alone, together, rtol=0, atol=1e-5)  # one int8 rounding: 1e-4 m
     report = static.int8_accuracy
-    assert report.int8_graph_batch.ok and report.fp32_batch.ok and report.problem is None
+    assert report.int8_batch.ok and report.fp32_batch.ok and report.problem is None
+    assert report.int8_batch.max_traj_diff == pytest.approx(np.abs(alone - together).max(),
+                                                            abs=1e-6)
 
 
 def test_dynamic_int8_is_reported_as_depending_on_batch_mates(dynamic, val):
     ops = {n.op_type for n in onnx.load(str(dynamic.int8_path)).graph.node}
     assert {"MatMulInteger", "DynamicQuantizeLinear"} <= ops
     assert read_metadata(str(dynamic.int8_path)).precision == "int8"
-    alone, together = _alone_and_together(dynamic.int8_path, val, optimized=False)
+    alone, together = _alone_and_together(dynamic.int8_path, val)
     report = dynamic.int8_accuracy
-    assert report.int8_graph_batch.max_traj_diff == pytest.approx(np.abs(alone - together).max())
-    assert report.int8_graph_batch.moved > 0 and not report.int8_graph_batch.ok
+    assert report.int8_batch.max_traj_diff == pytest.approx(np.abs(alone - together).max())
+    assert report.int8_batch.moved > 0 and not report.int8_batch.ok
     assert report.problem is None  # excused: the method says so
-    warning = next(line for line in report.lines() if "int8 graph" in line)
+    warning = next(line for line in report.lines() if "int8 scene alone" in line)
     assert warning.startswith("WARN") and "depends on its batch-mates" in warning
 
 
@@ -85,7 +85,7 @@ def test_cli_fails_a_batch_dependent_twin_unless_it_is_dynamic(dynamic, smoke_ru
     args = ["export", "--ckpt", str(smoke_run / "best.pt"), "--out", str(dynamic.path)]
     monkeypatch.setattr(module, "export", lambda *a, **k: dynamic)
     warned = CliRunner().invoke(app, args)
-    assert warned.exit_code == 0 and "WARN scene alone" in warned.output, warned.output
+    assert warned.exit_code == 0 and "WARN int8 scene alone" in warned.output, warned.output
     as_static = replace(dynamic, int8_accuracy=replace(dynamic.int8_accuracy, method=int8.STATIC))
     monkeypatch.setattr(module, "export", lambda *a, **k: as_static)
     failed = CliRunner().invoke(app, args)
@@ -128,6 +128,21 @@ def test_excluded_layers_stay_fp32_and_the_others_run_int8(static):
     run = {n.name: n.op_type for n in optimized_graph(static.int8_path).graph.node}
     assert all(run[name] in ("Gemm", "FusedGemm") for name in KEPT), run
     assert all(run[name] == "QGemm" for name in QUANTIZED), run
+
+
+def test_weighted_sums_become_matmuls_of_the_same_value(static, val, tmp_path):
+    proto = onnx.load(str(static.path))
+    assert int8.weighted_sums_as_matmuls(proto) == 3  # the encoder layers' and the decoder's
+    assert int8.weighted_sums_as_matmuls(proto) == 0  # none of that form is left
+    ops = {n.name: n.op_type for n in proto.graph.node}
+    assert all(ops[f"/{layer}/ReduceSum_1/MatMul"] == "MatMul"
+               for layer in ("encoder.0", "encoder.1", "decoder.0"))
+    rewritten = tmp_path / "rewritten.onnx"
+    onnx.save(proto, str(rewritten))
+    np.testing.assert_allclose(_alone_and_together(rewritten, val)[1],
+                               _alone_and_together(static.path, val)[1], rtol=0, atol=1e-5)
+    alone, together = _alone_and_together(rewritten, val)
+    np.testing.assert_allclose(alone, together, rtol=0, atol=1e-6)  # fp32's 1e-5 m noise gone
 
 
 def test_speedup_of_a_file_over_itself_is_one(static, val):

@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from gcf_rt.errors import GcfError
+from gcf_rt.registry import registered
 from gcf_train import distributed as dist
 from gcf_train.checkpoint import load_checkpoint
 from gcf_train.config import PRESETS, TrainConfig, load_config
@@ -241,11 +242,16 @@ def test_init_refuses_a_checkpoint_of_another_shape(smoke_run, tmp_path):
 @pytest.mark.parametrize("preset, shipped", [("finetune-highway", "highway"),
                                              ("finetune-pedestrian", "pedestrian")])
 def test_fine_tuning_presets_keep_the_shipped_models_shape(preset, shipped):
-    """--init refuses a config of another shape; each fine-tuning preset fits its model, at a
-    tenth of the rate and without warm-up."""
-    config, source = load_config(preset), load_checkpoint(checkpoint_path(shipped)).config
-    for section, names in (("model", WEIGHT_FIELDS), ("scene", SCENE_FIELDS)):
-        assert {n: getattr(getattr(config, section), n) for n in names} == \
-            {n: getattr(getattr(source, section), n) for n in names}
-    assert config.train.lr == source.train.lr / 10 and config.train.warmup_epochs == 0
+    """--init refuses a config of another shape; each fine-tuning preset fits its model (the
+    preset that makes it, and its checkpoint where it ships), at a tenth of the rate and without
+    warm-up."""
+    config = load_config(preset)
+    sources = [load_config(registered(shipped).preset)]
+    if checkpoint_path(shipped).is_file():
+        sources.append(load_checkpoint(checkpoint_path(shipped)).config)
+    for source in sources:
+        for section, names in (("model", WEIGHT_FIELDS), ("scene", SCENE_FIELDS)):
+            assert {n: getattr(getattr(config, section), n) for n in names} == \
+                {n: getattr(getattr(source, section), n) for n in names}
+    assert config.train.lr == sources[0].train.lr / 10 and config.train.warmup_epochs == 0
     assert config.data.source == "csv"

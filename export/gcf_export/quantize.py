@@ -4,35 +4,44 @@ Two methods (``gcf export --quantize``), both onnxruntime's:
 - ``int8``, the default (``int8-static``, its former name, is accepted too): QDQ, int8 weights
   per channel and uint8 activations whose scales are calibrated once on validation scenes of the
   checkpoint's own data, so that a scene's output does not depend on its batch-mates; metadata
-  ``precision`` "int8-static";
+  ``precision`` "int8-static". Its graph computes the attention-weighted sums as MatMuls
+  (`weighted_sums_as_matmuls`): as ReduceSums, onnxruntime sums them in an order that follows
+  the batch size, and that float noise flipped int8 roundings (scenes moved by up to 21 m);
 - ``int8-dynamic``: int8 weights and activation scales computed per batch at run time, so that a
-  scene's output depends on its batch-mates (the first shipped highway twin moved a scene by
-  20 m); for offline batches only; ``precision`` "int8", the value those twins carry.
+  scene's output depends on its batch-mates (the first shipped highway twin: up to 42 m, 64 of 64
+  scenes moved); for offline batches only; ``precision`` "int8", the value such twins carry.
 
 The layers left in fp32 (`KEEP_FP32`, `fp32_nodes`) come from a per-layer analysis of the shipped
-models' static twins: each layer group kept in fp32 in turn, against the share of 2,048
-validation scenes whose top mode ends within 0.5 m of fp32's top mode. Mode selection is the
-score head's ranking of the encoder's mode features, so near-tied modes flip on small encoder
-errors; the decoder's layers moved no top mode.
+models' static twins: layer groups kept in fp32 in turn, against the share of 2,048 validation
+scenes whose top mode ends within 0.5 m of fp32's. Mode selection is the score head's ranking of
+the encoder's mode features, so near-tied modes flip on small encoder errors; no decoder layer
+moved a top mode. The result, highway / pedestrian: 97 / 98 % within 0.5 m (89 / 94 % before),
+minFDE +0.2 / -0.04 %, about 1.2x fp32's speed at batch 1 and 1.3x at batch 64.
 
 `compare` is the twin's part of the export's verification, as `gcf export` prints it: accuracy,
 top-mode agreement with fp32, batch independence of both files and the speed-up.
 """
 from __future__ import annotations
 
+import contextlib
+import io
+import logging
 import re
 import tempfile
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import onnx
 import onnxruntime as ort
+from onnx import helper, numpy_helper
 from onnxruntime.quantization import (CalibrationDataReader, CalibrationMethod, QuantFormat,
                                       QuantType, quantize_dynamic, quantize_static)
 
+from gcf_export.fuse import _Graph, symbolic_shapes
 from gcf_export.verify import (BATCH_TOLERANCE, BatchReport, batch_independence, session,
                                top_mode_distance)
 from gcf_export.writer import attach_metadata, write_model
@@ -51,7 +60,8 @@ PRECISION = {STATIC: "int8-static", DYNAMIC: "int8"}
 CALIBRATION_BATCH = 64
 # A top mode "agrees" with fp32's when their end points are this close (metres).
 AGREEMENT_RADIUS = 0.5
-# (batch size, timed runs of each file) for the speed-up; the median run counts.
+# (batch size, timed runs of each file) for the speed-up: the median CPU time of a run (one
+# thread, the caller's), which the time slices of other processes on the core do not inflate.
 TIMED_RUNS = ((1, 200), (64, 20))
 
 
@@ -95,9 +105,10 @@ def quantize_dynamic_twin(unfused: onnx.ModelProto, fp32_path: Path,
     with tempfile.TemporaryDirectory() as tmp:
         source, raw = Path(tmp) / "fp32.onnx", Path(tmp) / "int8.onnx"
         onnx.save_model(unfused, str(source))
-        quantize_dynamic(str(source), str(raw), weight_type=QuantType.QInt8,
-                         op_types_to_quantize=["MatMul"], per_channel=True,
-                         nodes_to_exclude=fp32_nodes(unfused))
+        with _quiet_quantizer():
+            quantize_dynamic(str(source), str(raw), weight_type=QuantType.QInt8,
+                             op_types_to_quantize=["MatMul"], per_channel=True,
+                             nodes_to_exclude=fp32_nodes(unfused))
         return _write_twin(raw, metadata, DYNAMIC, int8_path(fp32_path))
 
 
@@ -115,26 +126,105 @@ class _Scenes(CalibrationDataReader):
         return next(self._batches, None)
 
 
+def weighted_sums_as_matmuls(proto: onnx.ModelProto) -> int:
+    """Rewrite, in place, each attention-weighted sum ``ReduceSum(Mul(w [.., L, 1], v [.., L, d]),
+    axis -2)`` as ``MatMul(Transpose(w), v)``, the same sum; returns how many.
+
+    onnxruntime's transpose optimizer turns those ReduceSums into middle-axis reductions whose
+    summation order follows the batch size. That float noise (1e-5 m in fp32) flips int8
+    roundings downstream: the shipped highway model's static twin moved 160 of the sample's 2,509
+    scenes, by up to 21 m, between batches of 64 and of 1; a MatMul sums each scene alike.
+    """
+    graph, shapes = _Graph(proto), symbolic_shapes(proto)
+    rewritten = 0
+    for node in [n for n in proto.graph.node if n.op_type == "ReduceSum"]:
+        found = _weighted_sum(graph, shapes, node)
+        if found is None:
+            continue
+        product, weights, values = found
+        rank = len(shapes[values])
+        transposed = f"{node.name}/weights_transposed"
+        at = list(proto.graph.node).index(node)
+        proto.graph.node.insert(at, helper.make_node(
+            "MatMul", [transposed, values], [node.output[0]], name=f"{node.name}/MatMul"))
+        proto.graph.node.insert(at, helper.make_node(
+            "Transpose", [weights], [transposed], name=f"{node.name}/Transpose",
+            perm=[*range(rank - 2), rank - 1, rank - 2]))
+        proto.graph.node.remove(node)
+        proto.graph.node.remove(product)
+        rewritten += 1
+    graph.drop_dead()
+    return rewritten
+
+
+def _weighted_sum(graph: _Graph, shapes: dict, node: onnx.NodeProto
+                  ) -> tuple[onnx.NodeProto, str, str] | None:
+    """(the Mul, w, v) where ``node`` sums ``Mul(w [.., L, 1], v [.., L, d])`` over L with its
+    dims kept and nothing else reads the product; else None."""
+    product = graph.producer(node.input[0])
+    axes = _constant(graph, node.input[1]) if len(node.input) > 1 else None
+    keepdims = next((a.i for a in node.attribute if a.name == "keepdims"), 1)
+    if product is None or product.op_type != "Mul" or axes is None or not keepdims \
+            or len(graph.consumers(product.output[0])) != 1:
+        return None
+    for weights, values in (product.input, product.input[::-1]):
+        w, v = shapes.get(weights), shapes.get(values)
+        if w is not None and v is not None and len(w) == len(v) and w[-1] == 1 != v[-1] \
+                and [int(a) % len(v) for a in np.atleast_1d(axes)] == [len(v) - 2]:
+            return product, weights, values
+    return None
+
+
+def _constant(graph: _Graph, name: str) -> np.ndarray | None:
+    """An initializer's or a Constant node's value (the trace writes ReduceSum axes as the
+    latter), else None."""
+    node = graph.producer(name)
+    if node is None or node.op_type != "Constant":
+        return graph.constants.get(name)
+    value = helper.get_attribute_value(node.attribute[0])
+    return numpy_helper.to_array(value) if isinstance(value, onnx.TensorProto) else np.array(value)
+
+
 def quantize_static_twin(fp32_path: Path, metadata: ModelMetadata,
                          calibration: NormalizedScenes) -> Path:
     """QDQ int8 (uint8 activations, per-channel int8 weights) for the weight MatMul/Gemm layers
-    but `fp32_nodes`, activation ranges calibrated on ``calibration``; written beside the fp32
-    file.
+    but `fp32_nodes`, activation ranges calibrated on ``calibration``, of the fp32 file's graph
+    with its `weighted_sums_as_matmuls`; written beside the fp32 file.
 
     The ranges are the 99.999th percentiles: min/max ranges cost the shipped synth model +0.9 %
     validation minFDE, percentiles +0.1 %. The layers' outputs stay fp32 (QGemm writes float):
     requantizing them to uint8 moved top modes (pedestrian: 94 -> 95 % within 0.5 m, before the
     `KEEP_FP32` additions) and cost a Quantize/Dequantize pair per layer.
     """
+    proto = onnx.load(str(fp32_path))
+    weighted_sums_as_matmuls(proto)
     with tempfile.TemporaryDirectory() as tmp:
-        raw = Path(tmp) / "int8.onnx"
-        quantize_static(str(fp32_path), str(raw), _Scenes(calibration),
-                        quant_format=QuantFormat.QDQ, op_types_to_quantize=["MatMul", "Gemm"],
-                        per_channel=True, activation_type=QuantType.QUInt8,
-                        weight_type=QuantType.QInt8, calibrate_method=CalibrationMethod.Percentile,
-                        nodes_to_exclude=fp32_nodes(onnx.load(str(fp32_path))),
-                        extra_options={"OpTypesToExcludeOutputQuantization": ["MatMul", "Gemm"]})
+        source, raw = Path(tmp) / "fp32.onnx", Path(tmp) / "int8.onnx"
+        onnx.save_model(proto, str(source))
+        with _quiet_quantizer():
+            quantize_static(str(source), str(raw), _Scenes(calibration),
+                            quant_format=QuantFormat.QDQ, op_types_to_quantize=["MatMul", "Gemm"],
+                            per_channel=True, activation_type=QuantType.QUInt8,
+                            weight_type=QuantType.QInt8,
+                            calibrate_method=CalibrationMethod.Percentile,
+                            nodes_to_exclude=fp32_nodes(proto),
+                            extra_options={"OpTypesToExcludeOutputQuantization":
+                                           ["MatMul", "Gemm"]})
         return _write_twin(raw, metadata, STATIC, int8_path(fp32_path))
+
+
+@contextmanager
+def _quiet_quantizer() -> Iterator[None]:
+    """onnxruntime's quantizer prints its calibration steps and logs advice (with a web address)
+    meant for its own developers' image models; the export says in its own words what it did."""
+    root = logging.getLogger()
+    level = root.level
+    root.setLevel(logging.ERROR)
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        root.setLevel(level)
 
 
 def _write_twin(raw: Path, metadata: ModelMetadata, method: str, out: Path) -> Path:
@@ -156,12 +246,9 @@ class Int8Report:
     within: float  # share of scenes whose top mode ends within AGREEMENT_RADIUS of fp32's
     p95: float  # metres between the two top modes' end points
     p99: float
-    # A scene alone against among others: each file as onnxruntime runs it, and the twin's graph
-    # with the optimizations off, where float noise cannot flip an int8 rounding.
-    fp32_batch: BatchReport
+    fp32_batch: BatchReport  # a scene alone against among others, as onnxruntime runs each file
     int8_batch: BatchReport
-    int8_graph_batch: BatchReport
-    speedup: dict[int, float]  # batch size -> fp32's median run time over the twin's
+    speedup: dict[int, float]  # batch size -> fp32's median CPU time of a run over the twin's
 
     @property
     def minfde_change(self) -> float:
@@ -173,16 +260,14 @@ class Int8Report:
         design: that is reported (`lines`), not failed."""
         if not self.fp32_batch.ok:
             return f"the fp32 model's {_moves(self.fp32_batch)}"
-        if not self.int8_graph_batch.ok and self.method != DYNAMIC:
-            return f"the int8 twin's {_moves(self.int8_graph_batch)}"
+        if not self.int8_batch.ok and self.method != DYNAMIC:
+            return f"the int8 twin's {_moves(self.int8_batch)}"
         return None
 
     def lines(self) -> list[str]:
         dynamic = self.method == DYNAMIC
-        graph_note = ("; dynamic int8 scales activations per batch: an agent's prediction depends "
-                      "on its batch-mates") if dynamic and not self.int8_graph_batch.ok else ""
-        run_note = "" if dynamic or self.int8_batch.ok else \
-            "; float noise of the optimized kernels flipped int8 roundings"
+        note = ("; dynamic int8 scales activations per batch: an agent's prediction depends on "
+                "its batch-mates") if dynamic and not self.int8_batch.ok else ""
         speedups = ", ".join(f"{s:.2f}x at batch {b}" for b, s in self.speedup.items())
         runs = " / ".join(str(n) for _, n in TIMED_RUNS)
         return [
@@ -193,12 +278,10 @@ class Int8Report:
             (f"int8 top mode vs fp32's: {self.within:.1%} of scenes end within "
              f"{AGREEMENT_RADIUS:g} m; end-point distance p95 {self.p95:.2f} m, "
              f"p99 {self.p99:.2f} m"),
-            _batch_line("FAIL", "fp32 as run", self.fp32_batch),
-            _batch_line("WARN" if dynamic else "FAIL", "int8 graph (optimizations off)",
-                        self.int8_graph_batch) + graph_note,
-            _batch_line("WARN" if dynamic else "note", "int8 as run", self.int8_batch) + run_note,
-            (f"int8 speed-up over fp32: {speedups} (onnxruntime, 1 intra-op thread, median of "
-             f"{runs} runs; indicative only when other work shares the CPU)")]
+            _batch_line("FAIL", "fp32", self.fp32_batch),
+            _batch_line("WARN" if dynamic else "FAIL", "int8", self.int8_batch) + note,
+            (f"int8 speed-up over fp32: {speedups} (onnxruntime, 1 intra-op thread, median CPU "
+             f"time of {runs} runs; indicative where other work shares the CPU)")]
 
 
 def _moves(check: BatchReport) -> str:
@@ -209,7 +292,7 @@ def _moves(check: BatchReport) -> str:
 
 def _batch_line(mark: str, what: str, check: BatchReport) -> str:
     """One check's line; ``mark`` is its prefix where it is not ok."""
-    return (f"{'ok  ' if check.ok else mark} scene alone vs in a batch of {check.scenes}, {what}: "
+    return (f"{'ok  ' if check.ok else mark} {what} scene alone vs in a batch of {check.scenes}: "
             f"max|dtraj| {check.max_traj_diff:.2e} m, {check.moved} scenes moved > "
             f"{BATCH_TOLERANCE:g} m, top mode changed for {check.top_mode_changes}")
 
@@ -234,9 +317,8 @@ def accuracy(outputs: tuple[np.ndarray, np.ndarray], val: NormalizedScenes) -> d
 
 def speedups(fp32: ort.InferenceSession, int8: ort.InferenceSession,
              val: NormalizedScenes) -> dict[int, float]:
-    """fp32's median run time over the twin's at each `TIMED_RUNS` batch size. The two run in
-    turn, in the order fp32, int8, int8, fp32, ..., so that a load that drifts, or that comes
-    every other run (another process's time slices), weighs on both alike."""
+    """fp32's median CPU time of a run over the twin's at each `TIMED_RUNS` batch size; the two
+    run in turn (fp32, int8, int8, fp32, ...), so that a load that drifts weighs on both alike."""
     speedup = {}
     for batch, runs in TIMED_RUNS:
         feed = {name: array[:batch] for name, array in model_feed(val).items()}
@@ -260,5 +342,4 @@ def compare(fp32: Path, int8: Path, val: NormalizedScenes, method: str) -> Int8R
         accuracy(outputs[0], val), accuracy(outputs[1], val),
         float(np.mean(distance <= AGREEMENT_RADIUS)), float(np.percentile(distance, 95)),
         float(np.percentile(distance, 99)), batch_independence(reference, val),
-        batch_independence(twin, val), batch_independence(session(int8, optimized=False), val),
-        speedups(reference, twin, val))
+        batch_independence(twin, val), speedups(reference, twin, val))

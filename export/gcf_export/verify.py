@@ -18,7 +18,7 @@ TOLERANCE = 1e-4
 # Two modes whose probabilities differ by less than this may swap places around the top-k cut.
 TIE = 1e-5
 # A scene predicted alone and inside a batch may differ by float noise only (metres): kernels
-# block a batch differently; per-batch quantization scales move it by metres.
+# may block a batch differently; per-batch quantization scales move it by metres.
 BATCH_TOLERANCE = 1e-3
 # Each scene of one batch of this many validation scenes is also predicted alone.
 BATCH_SCENES = 64
@@ -116,14 +116,11 @@ def verify(model: GContextFormer, session: ort.InferenceSession, val: Normalized
     return report
 
 
-def session(path: Path, optimized: bool = True) -> ort.InferenceSession:
-    """One intra-op thread (comparable timings, no oversubscribed cores); ``optimized=False``
-    turns onnxruntime's graph rewrites off, so that its kernels compute a scene the same
-    whatever the batch: what is left is the graph's own dependence on batch-mates."""
+def session(path: Path) -> ort.InferenceSession:
+    """The file as the runtimes run it (every graph optimization), on one intra-op thread:
+    comparable timings, and no oversubscribed cores."""
     options = ort.SessionOptions()
     options.intra_op_num_threads = options.inter_op_num_threads = 1
-    if not optimized:
-        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
     return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
 
@@ -140,14 +137,14 @@ class BatchReport:
         return self.moved == 0 and self.top_mode_changes == 0
 
 
-def batch_independence(session: ort.InferenceSession, val: NormalizedScenes) -> BatchReport:
+def batch_independence(model: ort.InferenceSession, val: NormalizedScenes) -> BatchReport:
     feed = model_feed(val)
     size = min(BATCH_SCENES, len(val.target_obs))
     batch = {name: array[:size] for name, array in feed.items()}
-    together, together_modes = session.run([TRAJECTORIES, MODE_INDICES], batch)
+    together, together_modes = model.run([TRAJECTORIES, MODE_INDICES], batch)
     diffs, changes = np.zeros(size), 0
     for row in range(size):
-        alone, modes = session.run([TRAJECTORIES, MODE_INDICES],
+        alone, modes = model.run([TRAJECTORIES, MODE_INDICES],
                                    {name: array[row:row + 1] for name, array in batch.items()})
         diffs[row] = np.abs(alone[0] - together[row]).max()
         changes += int(modes[0, 0] != together_modes[row, 0])

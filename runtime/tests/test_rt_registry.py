@@ -26,7 +26,9 @@ def ghost(monkeypatch) -> RegisteredModel:
 
 def test_names_are_each_registered_model_and_its_int8_twin():
     assert DEFAULT_MODEL == "highway"
-    assert model_names() == ("highway", "highway-int8", "pedestrian", "pedestrian-int8")
+    assert model_names() == ("highway", "highway-int8", "pedestrian", "pedestrian-int8",
+                             "highway-large", "highway-large-int8", "pedestrian-large",
+                             "pedestrian-large-int8")
     assert registered("pedestrian").path().name == "gcf_pedestrian.onnx"
     assert {twin: HIGHWAY.path(twin).name for twin in Twin} == {
         Twin.FP32: "gcf_synth.onnx", Twin.INT8: "gcf_synth.int8.onnx",
@@ -113,7 +115,8 @@ def test_models_paths_lists_installed_files_for_the_cpp_cli():
 
 def test_predictor_and_online_predictor_take_a_name():
     assert Predictor("highway").model_path == str(HIGHWAY.path())
-    assert Predictor("highway-int8").metadata.precision == "int8"
+    # the shipped twins are static int8: a scene's output does not depend on its batch-mates
+    assert Predictor("highway-int8").metadata.precision == "int8-static"
     assert OnlinePredictor("highway").predictor.model_path == str(HIGHWAY.path())
 
 
@@ -130,7 +133,7 @@ def test_info_and_explain_take_a_name(sample_window_csv, tmp_path):
     done = invoke_cli("info", "highway-int8")
     assert done.returncode == 0, done.stderr
     assert f"model: {HIGHWAY.path(Twin.INT8)}" in done.stdout
-    assert 'precision: "int8"' in done.stdout
+    assert 'precision: "int8-static"' in done.stdout
     if not HIGHWAY.path(Twin.ATTENTION).is_file():
         pytest.skip("the highway attention twin is not installed")
     first = Predictor("highway").predict_tracks(read_tracks_csv(sample_window_csv)).prediction

@@ -28,6 +28,14 @@ def write_record(finetune, arm: str, **extra) -> None:
     finetune.record_path("tiny", arm).write_text(json.dumps(record))
 
 
+@pytest.fixture
+def fake_files(finetune, monkeypatch):
+    """The study with its sets' data files named, not written."""
+    monkeypatch.setattr(finetune, "data_files", lambda small: {
+        split: Path(f"{split}.csv") for split in ("train", "val", "test")})
+    return finetune
+
+
 def test_record_of_an_older_pretrained_checkpoint_is_stale(finetune, tmp_path):
     v1 = hashlib.sha256(b"v1").hexdigest()
     assert not finetune.is_current("tiny", "init")  # no record
@@ -41,13 +49,12 @@ def test_record_of_an_older_pretrained_checkpoint_is_stale(finetune, tmp_path):
     assert finetune.is_current("tiny", "scratch")  # never saw the pretrained model
 
 
-def test_stale_arm_restarts_from_an_empty_run_folder(finetune, tmp_path, monkeypatch):
+def test_stale_arm_restarts_from_an_empty_run_folder(fake_files, tmp_path, monkeypatch):
+    finetune = fake_files
     run_dir = tmp_path / finetune.RUNS / "tiny-init"
     run_dir.mkdir(parents=True)
     (run_dir / "last.pt").write_bytes(b"trained from v0")
     write_record(finetune, "init", pretrained_sha256="v0")
-    monkeypatch.setattr(finetune, "data_files", lambda small: {
-        split: Path(f"{split}.csv") for split in ("train", "val", "test")})
 
     def fake_run(commands, log_path):
         assert not (run_dir / "last.pt").exists()  # --resume must not continue the old start
@@ -63,11 +70,18 @@ def test_stale_arm_restarts_from_an_empty_run_folder(finetune, tmp_path, monkeyp
     assert finetune.is_current("tiny", "init")
 
 
-@pytest.fixture
-def fake_files(finetune, monkeypatch):
-    monkeypatch.setattr(finetune, "data_files", lambda small: {
-        split: Path(f"{split}.csv") for split in ("train", "val", "test")})
-    return finetune
+def test_a_checkpoint_remade_while_an_arm_runs_leaves_no_record(fake_files, tmp_path,
+                                                                  monkeypatch):
+    finetune = fake_files
+
+    def remade_meanwhile(commands, log_path):
+        (tmp_path / "pretrained.pt").write_bytes(b"v2")
+        return 1.0
+
+    monkeypatch.setattr(finetune.runner, "run_logged", remade_meanwhile)
+    with pytest.raises(RuntimeError, match="changed while the arm ran"):
+        finetune.run_arm(("tiny", "finetune"))
+    assert not finetune.record_path("tiny", "finetune").exists()
 
 
 def test_scratch_arms_differ_only_in_the_stopping_rule(fake_files):
@@ -79,10 +93,26 @@ def test_scratch_arms_differ_only_in_the_stopping_rule(fake_files):
     assert "--init" not in new
 
 
-def test_finetune_arm_warm_starts_with_the_tuning_preset(fake_files):
-    tuned = fake_files.commands(fake_files.SETS["tiny"], "finetune")[0]
+def test_warm_starts_take_the_pretrained_models_shape(fake_files, monkeypatch):
+    monkeypatch.setattr(fake_files, "fit_pretrained", lambda preset, checkpoint: (
+        ["model.d_model=64"] if preset == "synth" else []))
+    small = fake_files.SETS["tiny"]
+    tuned, init, scratch = (fake_files.commands(small, arm)[0]
+                            for arm in ("finetune", "init", "scratch"))
     assert tuned[tuned.index("--config") + 1] == "finetune-highway"
-    assert tuned[-2:] == ["--init", "pretrained.pt"]
+    assert tuned[-2:] == init[-2:] == ["--init", "pretrained.pt"]
+    assert "model.d_model=64" in init and "model.d_model=64" not in tuned + scratch
+
+
+def test_fit_pretrained_names_the_fields_that_differ(smoke_run, tmp_path):
+    from gcf_train.config import PRESETS
+
+    wider = tmp_path / "wider.toml"
+    wider.write_text(f'base = "{Path(str(PRESETS)) / "smoke.toml"}"\n[model]\nd_model = 64\n'
+                     'mae_attention = "literal"\n')
+    assert study.fit_pretrained("smoke", smoke_run / "best.pt") == []
+    assert study.fit_pretrained(str(wider), smoke_run / "best.pt") == [
+        "model.d_model=32", 'model.mae_attention="dot"']
 
 
 def test_training_facts_and_the_summary_read_a_run_folder(finetune, tmp_path):

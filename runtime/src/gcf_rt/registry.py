@@ -1,7 +1,7 @@
 """Named models shipped inside the package: a name stands for an fp32 export and its twins.
 
 Each name has a file stem in ``gcf_rt/models/``: ``<stem>.onnx`` (fp32), ``<stem>.int8.onnx``
-(dynamic int8, chosen with the name ``<name>-int8``) and ``<stem>_attn.onnx`` (fp32 with the
+(static int8, chosen with the name ``<name>-int8``) and ``<stem>_attn.onnx`` (fp32 with the
 attention outputs, which `gcf-rt explain` picks for a name). A name may be registered before its
 files ship; it then lists as not installed and is refused by name when asked for.
 """
@@ -42,8 +42,12 @@ class RegisteredModel:
 
 # The stems keep the names the files shipped under (gcf_synth: the synthetic-ramp highway
 # model). Everything that needs a shipped file asks this table for it.
-REGISTRY = (RegisteredModel("highway", "gcf_synth", "synth"),
-            RegisteredModel("pedestrian", "gcf_pedestrian", "pedestrian"))
+# The default names are sized for a vehicle CPU; the "-large" ones are the d = 128 models they
+# replaced, for users who have the compute (studies/README.md, "Cost and accuracy").
+REGISTRY = (RegisteredModel("highway", "gcf_synth", "synth-edge"),
+            RegisteredModel("pedestrian", "gcf_pedestrian", "pedestrian-edge"),
+            RegisteredModel("highway-large", "gcf_synth_large", "synth"),
+            RegisteredModel("pedestrian-large", "gcf_pedestrian_large", "pedestrian"))
 DEFAULT_MODEL = "highway"
 
 
