@@ -5,6 +5,7 @@ like.
 
     python -m bench.latency            # writes bench/results/latency-<date>.json and prints tables
     python -m bench.latency --quick    # fewer iterations per figure (medians of fewer calls)
+    python -m bench.latency --edge     # only the edge budget of every shipped model (minutes)
 
 Models: every shipped model (`gcf_rt.registry`) as its fp32 export and its shipped (static)
 int8 twin, each beside the checkpoint it was exported from.
@@ -257,9 +258,14 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="short budgets per figure")
     parser.add_argument("--markdown", type=Path, help="only print bench/README.md's tables from "
                         "this result JSON")
+    parser.add_argument("--edge", action="store_true", help="only the edge budget: the C++ end "
+                        "to end of every shipped model at the batches it needs (minutes)")
     args = parser.parse_args()
     if args.markdown:
         print(markdown_tables(json.loads(args.markdown.read_text())))
+        return
+    if args.edge:
+        edge_run()
         return
     budget = 0.3 if args.quick else 1.5
     cores = pin_to_two_cores()
@@ -308,6 +314,50 @@ def main() -> None:
     print(f"wrote {out}")
 
 
+def edge_run() -> None:
+    """The edge budget alone, in one run: every shipped model's C++ end to end (fp32 and int8)
+    at the batches `fleet_batch` picks, on 1 and 2 threads, beside its FLOP bound."""
+    cores = pin_to_two_cores()
+    rows, flops, gemm = [], {}, {}
+    for name, m in build_models().items():
+        meta, cfg = m["meta"], m["torch"].config
+        targets, candidates = synthetic_world_scenes(64, meta.t_obs, 24)
+        norm = normalize(Predictor(m["fp32"]).scenes_from_arrays(targets, candidates))
+        flops[name] = flops_per_scene(m["torch"], tuple(torch.from_numpy(a) for a in
+                                                        model_feed(norm).values()), meta.top_k)
+        gemm[name] = gemm_rates(cfg.d_model, cfg.preselect or cfg.k_modes, cfg.ffn_mult)
+        for threads in THREADS:
+            for batch in sorted({fleet_batch(n) for n in FLEETS}):
+                for precision in PRECISIONS:
+                    timed = run_cpp(m[precision], batch, threads)
+                    if timed is None:
+                        raise SystemExit("cpp/build/tools/gcf_bench is missing: make test-cpp")
+                    rows.append({"model": name, "path": f"cpp e2e {precision}",
+                                 "threads": threads, "batch": batch, **timed["predict"],
+                                 "p50_ms_per_scene": timed["predict"]["p50_ms"] / batch})
+    result = {"date": dt.datetime.now().isoformat(timespec="seconds"),
+              "machine": machine_info(cores), "command": "python -m bench.latency --edge",
+              "flops_per_scene": flops, "gemm": gemm, "measurements": rows,
+              "edge_budget": edge_budget(rows, flops, gemm)}
+    out = RESULTS / f"edge-budget-{dt.date.today().isoformat()}.json"
+    with AtomicFile(out) as stream:
+        stream.write(json.dumps(result, indent=1) + "\n")
+    print(edge_table(result))
+    print(f"wrote {out.relative_to(ROOT)}")
+
+
+def edge_table(result: dict) -> str:
+    """The edge budget as markdown: one row per model, threads and fleet size."""
+    lines = ["| model | MFLOP/agent | threads | N agents | C++ fp32 | C++ int8 | FLOP bound |",
+             "|---|---|---|---|---|---|---|"]
+    for r in result["edge_budget"]:
+        lines.append(f"| {r['model']} | {result['flops_per_scene'][r['model']] / 1e6:.1f} | "
+                     f"{r['threads']} | {r['agents']} | "
+                     + " | ".join(f"{r[k]:.0%}" if k in r else "-"
+                                  for k in ("fp32", "int8", "bound")) + " |")
+    return "\n".join(lines)
+
+
 TABLE_PATHS = ("torch eager", "ort run fp32", "gcf_rt e2e fp32", "cpp e2e fp32", "ort run int8",
                "cpp e2e int8")
 
@@ -343,12 +393,7 @@ def markdown_tables(result: dict) -> str:
                    f"{r['flop_bound_ms']:.3f} | {r['ort_over_bound']:.2f}x | "
                    f"{r.get('cpp_over_bound', float('nan')):.2f}x |")
     out += ["", "**Edge budget**: share of one core for N agents predicted at 10 Hz (C++ end to "
-            "end; FLOP bound beside it)", "",
-            "| model | threads | N agents | fp32 | int8 | FLOP bound |", "|---|---|---|---|---|---|"]
-    for r in result["edge_budget"]:
-        out.append(f"| {r['model']} | {r['threads']} | {r['agents']} | "
-                   + " | ".join(f"{r[k]:.0%}" if k in r else "-"
-                                for k in ("fp32", "int8", "bound")) + " |")
+            "end; FLOP bound beside it)", "", edge_table(result)]
     out += ["", "**Arena** (highway fp32, MB of RSS: peak / held between calls)", "",
             "| runtime | arena | " + " | ".join(f"batch {b}" for b in RSS_BATCHES) + " |",
             "|---|---|" + "---|" * len(RSS_BATCHES)]

@@ -6,10 +6,10 @@ set -euo pipefail
 out=${1:-runs/demo}
 mkdir -p "$out"
 set -x
-# The demo's budget: 3 of the preset's epochs (its cosine decay spans them), so that the whole
-# demo stays under 10 minutes on 2 cores with the dot MAE; passes of 64 scenes keep the training
-# step's memory under 1 GB (the same gradient as the preset's whole batches of 256).
-gcf train --config configs/synth.toml --out "$out" --set train.epochs=3 --set train.micro_batch=64
+# The demo's budget: 6 epochs of the shipped highway model's preset (its cosine decay spans
+# them), so that the whole demo stays under 10 minutes on 2 cores; passes of 64 scenes keep the
+# training step's memory low (the same gradient as the preset's whole batches of 256).
+gcf train --config synth-edge --out "$out" --set train.epochs=6 --set train.micro_batch=64
 gcf eval --ckpt "$out/best.pt" --json "$out/test_metrics.json"
 gcf export --ckpt "$out/best.pt" --out "$out/model.onnx" --quantize int8
 gcf data synth --scenario mixed --seed 999 --duration 60 --out "$out/tracks.csv"

@@ -284,7 +284,6 @@ def plot_curves(name: str) -> Path | None:
     if not curves:
         return None
     from matplotlib.figure import Figure
-    from matplotlib.ticker import FormatStrFormatter
 
     from gcf_rt.plot import save_figure
 
@@ -302,10 +301,10 @@ def plot_curves(name: str) -> Path | None:
     if pretrained:
         axes.axhline(pretrained["minFDE"], color="black", linestyle="--", linewidth=1,
                      label="pretrained, as it is")
-    axes.set(xlabel="epoch", ylabel="validation minFDE@20 (m)", yscale="log",
-             title=f"{name}: validation curves (star: the selected epoch)")
-    for axis in (axes.yaxis.set_major_formatter, axes.yaxis.set_minor_formatter):
-        axis(FormatStrFormatter("%.2g"))  # metres, not powers of ten
+    # The first epochs from scratch lie metres above the rest; the plot is for the rest.
+    lowest = min(c["minFDE"] for r in curves.values() for c in r["curve"])
+    axes.set(xlabel="epoch", ylabel=f"validation minFDE@20, m (cut at {2 * lowest:.2f})",
+             ylim=(0.95 * lowest, 2 * lowest), title=f"{name} (stars: the selected epochs)")
     axes.legend(fontsize=7)
     path = RESULTS / f"{name}-val.png"
     save_figure(figure, path, dpi=110)

@@ -30,9 +30,11 @@ def write_record(finetune, arm: str, **extra) -> None:
 
 @pytest.fixture
 def fake_files(finetune, monkeypatch):
-    """The study with its sets' data files named, not written."""
+    """The study with its sets' data files named, not written, and a pretrained model of the
+    presets' shape."""
     monkeypatch.setattr(finetune, "data_files", lambda small: {
         split: Path(f"{split}.csv") for split in ("train", "val", "test")})
+    monkeypatch.setattr(finetune, "fit_pretrained", lambda preset, checkpoint: [])
     return finetune
 
 
@@ -109,10 +111,11 @@ def test_fit_pretrained_names_the_fields_that_differ(smoke_run, tmp_path):
 
     wider = tmp_path / "wider.toml"
     wider.write_text(f'base = "{Path(str(PRESETS)) / "smoke.toml"}"\n[model]\nd_model = 64\n'
-                     'mae_attention = "literal"\n')
+                     'mae_attention = "dot"\n')
     assert study.fit_pretrained("smoke", smoke_run / "best.pt") == []
+    # TOML literals, as --set reads them
     assert study.fit_pretrained(str(wider), smoke_run / "best.pt") == [
-        "model.d_model=32", 'model.mae_attention="dot"']
+        "model.d_model=32", 'model.mae_attention="literal"']
 
 
 def test_training_facts_and_the_summary_read_a_run_folder(finetune, tmp_path):
