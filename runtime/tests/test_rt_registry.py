@@ -69,7 +69,7 @@ def test_listing_reads_each_installed_file_metadata():
     listed = {row.name: row for row in list_models()}
     assert tuple(listed) == model_names()
     for name, twin, precision in (("highway", Twin.FP32, "fp32"),
-                                  ("highway" + INT8_SUFFIX, Twin.INT8, "int8")):
+                                  ("highway" + INT8_SUFFIX, Twin.INT8, "int8-static")):
         assert listed[name].path == HIGHWAY.path(twin)
         assert listed[name].metadata == read_metadata(HIGHWAY.path(twin))
         assert listed[name].metadata.precision == precision
