@@ -39,7 +39,7 @@ import numpy as np
 
 from gcf_train.checkpoint import load_checkpoint
 from gcf_train.config import load_config
-from gcf_train.data.synth import Degradation
+from gcf_train.data import synth
 from gcf_train.shipped import checkpoint_path
 from gcf_train.train import PRETRAINED_SCORE, SCENE_FIELDS, WEIGHT_FIELDS
 from studies import runner
@@ -60,8 +60,8 @@ class Arm(NamedTuple):
         return self.warm_start or not self.trains
 
 
-# Patience in epochs alone: the rule before train.patience_steps, which every arm recorded before
-# it ran under and which "scratch" keeps measuring.
+# Patience in epochs alone: the rule before train.patience_steps existed, which "scratch" keeps
+# measuring and the older warm starts keep.
 EPOCH_PATIENCE = "train.patience_steps=0"
 ARMS = {"pretrained": Arm(False, False, []), "scratch": Arm(True, False, [EPOCH_PATIENCE]),
         # the preset's rule: patience stretched to train.patience_steps optimizer steps
@@ -95,7 +95,7 @@ PEDESTRIAN_CUTS = {"train": (0.0, 0.10), "val": (0.10, 0.15), "test": (0.15, 1.0
 # What a vehicle tracker adds to the simulator's clean tracks (whose 5 cm of noise stay): 20 cm
 # more per coordinate, 5 % of the frames lost one by one, and per track a gap of 0.5-2 s every
 # 50 s on average (a vehicle is in view for 30 s, the median).
-TRACKER = Degradation(noise_m=0.2, drop_rate=0.05, gap_per_s=0.02, gap_s=(0.5, 2.0))
+TRACKER = synth.Degradation(noise_m=0.2, drop_rate=0.05, gap_per_s=0.02, gap_s=(0.5, 2.0))
 
 
 def data_files(small: SmallSet) -> dict[str, Path]:
@@ -109,15 +109,11 @@ def data_files(small: SmallSet) -> dict[str, Path]:
 
 
 def _write_vehicles(files: dict[str, Path]) -> None:
-    from gcf_train.data import synth
-
     for split, (seed, duration) in VEHICLE_SEEDS.items():
         synth.write_tracks_csv(synth.simulate("merge", seed, duration), files[split])
 
 
 def _write_weave(files: dict[str, Path]) -> None:
-    from gcf_train.data import synth
-
     for split, (seed, duration) in WEAVE_SEEDS.items():
         clean = synth.simulate("weave", seed, duration)
         synth.write_tracks_csv(synth.degrade(clean, TRACKER, seed), files[split])
@@ -126,7 +122,7 @@ def _write_weave(files: dict[str, Path]) -> None:
 def _write_pedestrians(files: dict[str, Path]) -> None:
     """Cut the held-out recording by time; a walker crossing a cut is split in two there, so no
     window of one split overlaps another."""
-    from gcf_train.data import eth_ucy, synth
+    from gcf_train.data import eth_ucy
     from gcf_rt.tracks import table_from_arrays
 
     (path,) = eth_ucy.split_files("zara1", "test")

@@ -148,7 +148,10 @@ class TrainConfig:
     # epochs without a better minFDE say nothing. 250 leaves every full-size preset's stop as
     # the studies recorded it, since their patience already spans more steps (batch 256): synth
     # 5 x 53 = 265, pedestrian 8 x 120 = 960, the scene presets at least 8 x 39 = 312 (univ).
-    # CHOSEN_ON_SMALL_SETS
+    # Chosen on the small sets (studies/README.md, "Small data"), from scratch, same budget:
+    # epochs-only patience stopped weave (1,804 windows) at 19, merge (1,348) at 17, zara1-10 %
+    # (294) at 19; 250 steps ran all three to the budget: test minFDE 2.047 -> 1.969, 2.273 ->
+    # 1.247, 0.495 -> 0.495 m.
     patience_steps: int = 250
     # Early stopping never ends a run before this many epochs, so that under a decaying schedule
     # a plateau is judged only once the small steps have come (0: from the first epoch).
