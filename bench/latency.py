@@ -253,6 +253,17 @@ def edge_budget(rows: list[dict], flops: dict[str, float], gemm: dict) -> list[d
     return out
 
 
+def model_cost(m: dict) -> tuple[float, dict]:
+    """FLOPs per scene of a built model (`build_models`) on 64 synthetic scenes, and the numpy
+    GEMM rates of its layer shapes, its FLOP bound's denominator."""
+    meta, cfg = m["meta"], m["torch"].config
+    targets, candidates = synthetic_world_scenes(64, meta.t_obs, 24)
+    norm = normalize(Predictor(m["fp32"]).scenes_from_arrays(targets, candidates))
+    tensors = tuple(torch.from_numpy(a) for a in model_feed(norm).values())
+    return (flops_per_scene(m["torch"], tensors, meta.top_k),
+            gemm_rates(cfg.d_model, cfg.preselect or cfg.k_modes, cfg.ffn_mult))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short budgets per figure")
@@ -276,12 +287,7 @@ def main() -> None:
     models = build_models()
     flops, gemm = {}, {}
     for name, m in models.items():
-        meta, cfg = m["meta"], m["torch"].config
-        targets, candidates = synthetic_world_scenes(64, meta.t_obs, 24)
-        norm = normalize(Predictor(m["fp32"]).scenes_from_arrays(targets, candidates))
-        tensors = tuple(torch.from_numpy(a) for a in model_feed(norm).values())
-        flops[name] = flops_per_scene(m["torch"], tensors, meta.top_k)
-        gemm[name] = gemm_rates(cfg.d_model, cfg.preselect or cfg.k_modes, cfg.ffn_mult)
+        flops[name], gemm[name] = model_cost(m)
         load = []
         for _ in range(5):
             tic = time.perf_counter()
@@ -320,12 +326,7 @@ def edge_run() -> None:
     cores = pin_to_two_cores()
     rows, flops, gemm = [], {}, {}
     for name, m in build_models().items():
-        meta, cfg = m["meta"], m["torch"].config
-        targets, candidates = synthetic_world_scenes(64, meta.t_obs, 24)
-        norm = normalize(Predictor(m["fp32"]).scenes_from_arrays(targets, candidates))
-        flops[name] = flops_per_scene(m["torch"], tuple(torch.from_numpy(a) for a in
-                                                        model_feed(norm).values()), meta.top_k)
-        gemm[name] = gemm_rates(cfg.d_model, cfg.preselect or cfg.k_modes, cfg.ffn_mult)
+        flops[name], gemm[name] = model_cost(m)
         for threads in THREADS:
             for batch in sorted({fleet_batch(n) for n in FLEETS}):
                 for precision in PRECISIONS:

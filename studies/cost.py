@@ -29,12 +29,13 @@ import numpy as np
 import torch
 
 from bench.timing import ROOT, flops_per_scene, machine_info, pin_to_two_cores, run_cpp
-from gcf_export.export import write_exports
+from gcf_export.export import metadata_for, write_exports
 from gcf_export.graph import example_inputs
 from gcf_export.writer import DEFAULT_OPSET
-from gcf_rt.contract import ModelMetadata
 from gcf_train.checkpoint import Checkpoint, load_checkpoint
+from gcf_train.losses.distill import DistillationLoss, load_teacher
 from gcf_train.losses.objective import GcfObjective
+from gcf_train.shipped import resolve_checkpoint
 from studies import accuracy_plan, accuracy_report, accuracy_results, runner
 from studies import form_cost
 
@@ -57,16 +58,22 @@ class Point(NamedTuple):
         return f"{self.data}-{self.variant}-{self.tag}"
 
 
-def point(data: str, tag: str, variant: str = "gcf", **switches: object) -> Point:
-    """A point: the preset with ``model.<key>=<value>`` for each switch."""
+def point(data: str, tag: str, variant: str = "gcf", teacher: str = "", **switches: object
+          ) -> Point:
+    """A point: the preset with ``model.<key>=<value>`` for each switch, distilled from
+    ``teacher`` (a shipped model's name) if one is given."""
     values = {k: f'"{v}"' if isinstance(v, str) else v for k, v in switches.items()}
-    return Point(data, variant, tag, [f"model.{k}={v}" for k, v in values.items()])
+    taught = [f'distill.teacher="{teacher}"'] if teacher else []
+    return Point(data, variant, tag, [f"model.{k}={v}" for k, v in values.items()] + taught)
 
 
 # Most telling first: width alone, then the MAE form, K and pre-selection at that width, then
-# depth and Base at the same cost. ETH/UCY scenes keep their preset's K (zara1 70, univ 50).
+# depth and Base at the same cost, then distillation from today's model (-kd). ETH/UCY scenes
+# keep their preset's K (zara1 70, univ 50).
 POINTS = [
     point("synth", "d64-dot-k100", d_model=64),
+    point("synth", "d64-dot-k100-kd", d_model=64, teacher="highway-large"),
+    point("synth", "d64-dot-k100-e1-kd", d_model=64, encoder_layers=1, teacher="highway-large"),
     point("synth", "d64-dot-k100-m30", d_model=64, preselect=30),
     point("synth", "d64-lit-k100", d_model=64, mae_attention="literal"),
     point("synth", "d64-dot-k50", d_model=64, k_modes=50),
@@ -121,19 +128,24 @@ def checkpoint_of(name: str) -> Path:
     return ROOT / RUNS / name / "best.pt"
 
 
+def distiller_of(ckpt: Checkpoint) -> DistillationLoss | None:
+    """The teacher's terms of a distilled point, whose forward pass each training step pays."""
+    config = ckpt.config
+    if not config.distill.teacher:
+        return None
+    teacher = load_teacher(config, resolve_checkpoint(config.distill.teacher), torch.device("cpu"))
+    return DistillationLoss(teacher, config.distill, config.loss.smooth_l1_beta)
+
+
 def time_point(ckpt: Checkpoint, work: Path) -> dict:
     """FLOPs per agent, training samples/s and C++ end-to-end ms per agent of one checkpoint."""
     model = ckpt.model.eval()
     torch.manual_seed(0)
     flops = flops_per_scene(model, example_inputs(model, 64), ckpt.config.model.top_k)
     torch.set_num_threads(1)
-    step = form_cost.step_samples_per_s(ckpt.model.train(), GcfObjective(ckpt.config.loss), False, 4)
-    metadata = ModelMetadata.for_spec(
-        ckpt.spec, k_modes=ckpt.config.model.k_modes, top_k=ckpt.config.model.top_k,
-        variant=ckpt.config.model.variant, data=ckpt.config.data.name,
-        agent_type=ckpt.config.data.resolved_agent_type,
-        license=ckpt.config.data.resolved_license, package_version="cost-study",
-        checkpoint_sha256=ckpt.sha256)
+    step = form_cost.step_samples_per_s(ckpt.model.train(), GcfObjective(ckpt.config.loss), False, 4,
+                                        distiller_of(ckpt))
+    metadata = metadata_for(ckpt, ckpt.config.model.top_k, ckpt.spec.n_max, with_attention=False)
     onnx = work / "model.onnx"
     write_exports(ckpt.model.eval(), metadata, onnx, DEFAULT_OPSET)
     cpp = {}

@@ -29,6 +29,7 @@ from gcf_export.graph import InferenceGraph, example_inputs
 from gcf_export.writer import DEFAULT_OPSET, trace_to_onnx, write_model
 from gcf_rt.contract import INPUT_NAMES
 from gcf_train.checkpoint import load_checkpoint
+from gcf_train.losses.distill import DistillationLoss
 from gcf_train.losses.objective import GcfObjective
 from gcf_train.losses.soft_label import mode_distances
 from gcf_train.model import GContextFormer
@@ -39,8 +40,9 @@ BATCH = 256
 
 
 def step_samples_per_s(model: GContextFormer, objective: GcfObjective, bf16: bool,
-                       steps: int) -> float:
-    """Median samples/s of full training steps on random scenes in the model's frame."""
+                       steps: int, distiller: DistillationLoss | None = None) -> float:
+    """Median samples/s of full training steps on random scenes in the model's frame (with a
+    teacher's forward pass where the run distils)."""
     spec, gen = model.spec, torch.Generator().manual_seed(0)
     obs = torch.randn(BATCH, spec.t_obs, 2, generator=gen)
     nbr = torch.randn(BATCH, spec.n_max, spec.t_obs, 2, generator=gen)
@@ -54,6 +56,9 @@ def step_samples_per_s(model: GContextFormer, objective: GcfObjective, bf16: boo
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             trajectory, scores = model(obs, nbr, mask, distances.argmin(-1))
         loss = objective(trajectory.float(), scores.float(), future, distances)["loss"]
+        if distiller is not None:
+            loss = loss + distiller(trajectory, scores, obs, nbr, mask,
+                                    distances.argmin(-1))["distill"]
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

@@ -103,6 +103,13 @@ def test_init_by_registry_name_reaches_the_shape_check(tmp_path):
     assert checkpoint_path("highway").name in result.output
 
 
+def test_data_synth_help_names_every_scenario():
+    from gcf_train.data.synth import SCENARIOS
+
+    result = runner.invoke(app, ["data", "synth", "--help"], terminal_width=200)
+    assert result.exit_code == 0 and " | ".join(SCENARIOS) in result.output, result.output
+
+
 def test_data_synth_writes_a_track_csv(tmp_path):
     out = tmp_path / "ramp.csv"
     result = runner.invoke(app, ["data", "synth", "--scenario", "diverge", "--seed", "3",

@@ -143,11 +143,13 @@ def test_the_defaults_are_the_chosen_recipe_of_the_default_data():
 def test_a_checkpoint_saved_before_a_default_changed_is_read_as_it_was_trained():
     saved = load_config("synth").to_dict()
     for section, key in (("model", "mae_attention"), ("model", "hid_context_norm"),
-                         ("train", "lr_schedule"), ("train", "patience")):
+                         ("train", "lr_schedule"), ("train", "patience"),
+                         ("train", "patience_steps")):
         del saved[section][key]
     old = from_dict(upgrade_saved(saved))
     assert (old.model.mae_attention, old.model.hid_context_norm) == ("literal", "none")
     assert (old.train.lr_schedule, old.train.patience) == ("constant", 0)
+    assert old.train.patience_steps == 0  # epochs-only patience, as before the key existed
     assert from_dict(upgrade_saved(load_config("synth").to_dict())) == load_config("synth")
 
 

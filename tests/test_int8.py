@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from gcf_cli import app
 from gcf_export import quantize as int8
 from gcf_export.export import export, validation_scenes
-from gcf_export.fuse import optimized_graph
+from gcf_export.fuse import optimized_graph, weighted_sums_as_matmuls
 from gcf_export.verify import session
 from gcf_rt.contract import TRAJECTORIES, model_feed
 from gcf_rt.errors import GcfError
@@ -32,7 +32,11 @@ def _export(smoke_run, tmp_path_factory, quantize: str):
 
 @pytest.fixture(scope="module")
 def static(smoke_run, tmp_path_factory):
-    return _export(smoke_run, tmp_path_factory, "int8")
+    """The twin of the first exclusion level, whatever its agreement: the tests name its layers."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(int8, "AGREEMENT_TARGET", 0.0)
+        patch.setattr(int8, "MAX_MINFDE_LOSS", float("inf"))
+        return _export(smoke_run, tmp_path_factory, "int8")
 
 
 @pytest.fixture(scope="module")
@@ -130,10 +134,39 @@ def test_excluded_layers_stay_fp32_and_the_others_run_int8(static):
     assert all(run[name] == "QGemm" for name in QUANTIZED), run
 
 
+def test_the_first_exclusion_level_that_meets_the_target_is_kept(static):
+    (kept,) = static.int8_accuracy.tries
+    assert kept.level == next(iter(int8.KEEP_LEVELS)) and kept.meets
+    assert kept.within == pytest.approx(static.int8_accuracy.within)
+    assert kept.minfde_change == pytest.approx(static.int8_accuracy.minfde_change)
+    line = next(x for x in static.int8_accuracy.lines() if "layers kept in fp32" in x)
+    assert line.startswith("ok   int8 layers kept in fp32: level 'analysis'"), line
+
+
+def test_a_twin_that_misses_the_target_keeps_the_encoder_in_fp32(smoke_run, tmp_path_factory,
+                                                                  monkeypatch):
+    monkeypatch.setattr(int8, "AGREEMENT_TARGET", 1.01)  # no level reaches it: the last is kept
+    result = _export(smoke_run, tmp_path_factory, "int8")
+    report = result.int8_accuracy
+    assert [t.level for t in report.tries] == list(int8.KEEP_LEVELS) == ["analysis", "encoder"]
+    assert report.tries[-1].within == pytest.approx(report.within)
+    proto = onnx.load(str(result.int8_path))
+    produced_by = {o: n.op_type for n in proto.graph.node for o in n.output}
+    dequantized = {n.name for n in proto.graph.node
+                   if any(produced_by.get(i) == "DequantizeLinear" for i in n.input)}
+    encoder = [n.name for n in proto.graph.node if n.op_type in ("Gemm", "MatMul")
+               and n.name.startswith("/encoder.")]
+    assert encoder and not dequantized & set(encoder)
+    assert {"/decoder.0/gate/Gemm", "/decoder.0/ffn/net/net.0/Gemm"} <= dequantized
+    line = next(x for x in report.lines() if "layers kept in fp32" in x)
+    assert line.startswith("WARN int8 layers kept in fp32: level 'encoder'"), line
+    assert f"'analysis' gave {report.tries[0].within:.1%} within 0.5 m" in line
+
+
 def test_weighted_sums_become_matmuls_of_the_same_value(static, val, tmp_path):
     proto = onnx.load(str(static.path))
-    assert int8.weighted_sums_as_matmuls(proto) == 3  # the encoder layers' and the decoder's
-    assert int8.weighted_sums_as_matmuls(proto) == 0  # none of that form is left
+    assert weighted_sums_as_matmuls(proto) == 3  # the encoder layers' and the decoder's
+    assert weighted_sums_as_matmuls(proto) == 0  # none of that form is left
     ops = {n.name: n.op_type for n in proto.graph.node}
     assert all(ops[f"/{layer}/ReduceSum_1/MatMul"] == "MatMul"
                for layer in ("encoder.0", "encoder.1", "decoder.0"))

@@ -126,6 +126,9 @@ def test_normal_augmentation_has_the_configured_spread():
     ("train.lr_gamma=0", "train.lr_gamma=0 is out of range"),
     ("train.warmup_epochs=-1.0", "train.warmup_epochs=-1.0 is out of range"),
     ("train.micro_batch=-8", "train.micro_batch=-8 is out of range"),
+    ("distill.temperature=0", "distill.temperature=0 is out of range"),
+    ("distill.cls_weight=-1", "distill.cls_weight=-1 is out of range"),
+    ("distill.tacher=highway", "did you mean 'teacher'"),
 ])
 def test_recipe_values_that_mean_nothing_are_refused(override, message):
     with pytest.raises(GcfError, match=message.replace("[", r"\[").replace("]", r"\]")):
@@ -255,3 +258,47 @@ def test_fine_tuning_presets_keep_the_shipped_models_shape(preset, shipped):
                 {n: getattr(getattr(source, section), n) for n in names}
     assert config.train.lr == sources[0].train.lr / 10 and config.train.warmup_epochs == 0
     assert config.data.source == "csv"
+
+
+def test_distillation_takes_the_teachers_modes_and_adds_its_terms(smoke_run, tmp_path):
+    teacher = load_checkpoint(smoke_run / "best.pt")
+    config = load_config(CONFIGS / "smoke.toml", ["model.d_model=16",
+                                                  f'distill.teacher="{smoke_run / "best.pt"}"'])
+    train(config, tmp_path / "taught", show_progress=False)
+    student = load_checkpoint(tmp_path / "taught" / "last.pt")
+    torch.testing.assert_close(student.model.modes, teacher.model.modes, rtol=0, atol=0)
+    assert student.config.distill.teacher == str(smoke_run / "best.pt")
+    # the same student without a teacher: the loss it reports lacks the teacher's terms
+    train(load_config(CONFIGS / "smoke.toml", ["model.d_model=16"]), tmp_path / "alone",
+          show_progress=False)
+    losses = [json.loads((tmp_path / run / "metrics.jsonl").read_text())
+              for run in ("taught", "alone")]
+    assert losses[0]["train_loss"] > losses[0]["train_reg"] + losses[0]["train_cls"] - 1e-6
+    assert losses[1]["train_loss"] == pytest.approx(losses[1]["train_reg"]
+                                                    + losses[1]["train_cls"], rel=1e-5)
+
+
+def test_distillation_loss_vanishes_when_the_student_is_the_teacher(smoke_run):
+    from gcf_train.config import DistillConfig
+    from gcf_train.losses.distill import DistillationLoss
+
+    model = load_checkpoint(smoke_run / "best.pt").model.eval()
+    loss = DistillationLoss(model, DistillConfig(temperature=2.0), smooth_l1_beta=1.0)
+    rng = torch.Generator().manual_seed(0)
+    obs = torch.randn(4, model.spec.t_obs, 2, generator=rng).cumsum(1)
+    nbr = torch.randn(4, 3, model.spec.t_obs, 2, generator=rng)
+    mask = torch.ones(4, 3, dtype=torch.bool)
+    index = torch.arange(4)
+    trajectory, scores = model(obs, nbr, mask, index)
+    same = loss(trajectory, scores, obs, nbr, mask, index)
+    assert float(same["kd_cls"]) == pytest.approx(0.0, abs=1e-6)
+    assert float(same["kd_reg"]) == pytest.approx(0.0, abs=1e-6)
+    other = loss(trajectory + 1.0, scores.flip(-1), obs, nbr, mask, index)
+    assert float(other["kd_cls"]) > 0.01 and float(other["kd_reg"]) > 0.1
+
+
+def test_distillation_refuses_a_teacher_of_other_modes(smoke_run, tmp_path):
+    config = load_config(CONFIGS / "smoke.toml", ["model.k_modes=12",
+                                                  f'distill.teacher="{smoke_run / "best.pt"}"'])
+    with pytest.raises(GcfError, match=r"distill.teacher has model.k_modes=10, this run 12"):
+        train(config, tmp_path, show_progress=False)

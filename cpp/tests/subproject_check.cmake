@@ -5,11 +5,7 @@ cmake_minimum_required(VERSION 3.16)  # NEW policies in script mode
 # Run as: cmake -DCPP_DIR=... -DWORK=... -DGENERATOR=... -DCXX=... -DONNXRUNTIME_ROOT=...
 #         -DGCF_VERSION_FILE=... -P subproject_check.cmake
 file(REMOVE_RECURSE "${WORK}")
-set(failures 0)
-macro(fail what)
-  message("FAIL ${what}")
-  math(EXPR failures "${failures} + 1")
-endmacro()
+include("${CMAKE_CURRENT_LIST_DIR}/checks.cmake")
 
 function(configure dir)
   set(compiler "")
@@ -98,6 +94,4 @@ else()
   message("ok   top level: CMAKE_BUILD_TYPE defaults to Release")
 endif()
 
-if(failures GREATER 0)
-  message(FATAL_ERROR "${failures} subproject checks failed")
-endif()
+finish_checks("subproject checks failed")

@@ -68,9 +68,11 @@ def validation_scenes(ckpt: Checkpoint, n_max: int) -> tuple[NormalizedScenes, N
 
 def write_exports(model: GContextFormer, metadata: ModelMetadata, out: Path, opset: int,
                   quantize: str | None = None,
-                  calibration: NormalizedScenes | None = None) -> Path | None:
+                  scenes: tuple[NormalizedScenes, NormalizedScenes] | None = None
+                  ) -> int8.Twin | None:
     """The fused fp32 graph at ``out`` and, with ``quantize`` (an `int8.METHODS` value), its
-    int8 twin beside it (static int8 needs ``calibration`` scenes); returns the twin's path."""
+    int8 twin beside it; static int8 needs ``scenes``: those that choose its exclusion level and
+    those that calibrate it (`validation_scenes`)."""
     traced = trace_to_onnx(InferenceGraph(model, metadata.top_k, metadata.with_attention), opset)
     proto = fuse(traced)
     attach_metadata(proto, metadata)
@@ -79,7 +81,8 @@ def write_exports(model: GContextFormer, metadata: ModelMetadata, out: Path, ops
         return None
     if int8.method_of(quantize) == int8.DYNAMIC:
         return int8.quantize_dynamic_twin(fuse(traced, gemm=False), out, metadata)
-    return int8.quantize_static_twin(out, metadata, calibration)
+    val, calibration = scenes
+    return int8.static_twin(out, metadata, calibration, val)
 
 
 def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int | None = None,
@@ -100,10 +103,10 @@ def export(ckpt: Checkpoint, out: Path, *, top_k: int | None = None, n_max: int 
     val, int8_scenes = validation_scenes(ckpt, n_max)
     calibration = calibrate_model(model, val, top_k, None if calibrate else 1.0)
     metadata = metadata_for(ckpt, top_k, n_max, with_attention, calibration.temperature)
-    twin = write_exports(model, metadata, out, opset, quantize, int8_scenes)
+    twin = write_exports(model, metadata, out, opset, quantize, (val, int8_scenes))
     report = verify(model, ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]),
                     val, n_max, top_k)  # the session, and its arena, go before the int8 check
     result = ExportResult(out, metadata, report, calibration, calibration.write(out))
     if twin is not None:
-        result.int8_path, result.int8_accuracy = twin, int8.compare(out, twin, val, method)
+        result.int8_path, result.int8_accuracy = twin.path, int8.compare(out, twin, val, method)
     return result

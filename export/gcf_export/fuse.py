@@ -11,6 +11,9 @@ onnxruntime does not fuse. Every dimension but the batch is fixed, so:
   kernel with the bias (and a following ReLU) fused;
 - `cancel_reshapes`: reshapes that meet (a Gemm's output into the next Linear, across a ReLU)
   merge or vanish, so chained Linears stay 2-D.
+
+`weighted_sums_as_matmuls`, which the static int8 twin's graph takes (`quantize`), writes the
+attention-weighted sums as MatMuls, which sum each scene alike whatever the batch.
 """
 from __future__ import annotations
 
@@ -285,3 +288,62 @@ def _same_shape(source: Shape, target: Iterable[int]) -> bool:
         return False
     return all(t == s if isinstance(s, int) else t == -1 for s, t in zip(source, target)) and \
         sum(not isinstance(s, int) for s in source) <= 1
+
+
+def weighted_sums_as_matmuls(proto: onnx.ModelProto) -> int:
+    """Rewrite, in place, each attention-weighted sum ``ReduceSum(Mul(w [.., L, 1], v [.., L, d]),
+    axis -2)`` as ``MatMul(Transpose(w), v)``, the same sum; returns how many.
+
+    onnxruntime's transpose optimizer turns those ReduceSums into middle-axis reductions whose
+    summation order follows the batch size. That float noise (1e-5 m in fp32) flips int8
+    roundings downstream: the shipped highway model's static twin moved 160 of the sample's 2,509
+    scenes, by up to 21 m, between batches of 64 and of 1; a MatMul sums each scene alike.
+    """
+    graph, shapes = _Graph(proto), symbolic_shapes(proto)
+    rewritten = 0
+    for node in [n for n in proto.graph.node if n.op_type == "ReduceSum"]:
+        found = _weighted_sum(graph, shapes, node)
+        if found is None:
+            continue
+        product, weights, values = found
+        rank = len(shapes[values])
+        transposed = f"{node.name}/weights_transposed"
+        at = list(proto.graph.node).index(node)
+        proto.graph.node.insert(at, helper.make_node(
+            "MatMul", [transposed, values], [node.output[0]], name=f"{node.name}/MatMul"))
+        proto.graph.node.insert(at, helper.make_node(
+            "Transpose", [weights], [transposed], name=f"{node.name}/Transpose",
+            perm=[*range(rank - 2), rank - 1, rank - 2]))
+        proto.graph.node.remove(node)
+        proto.graph.node.remove(product)
+        rewritten += 1
+    graph.drop_dead()
+    return rewritten
+
+
+def _weighted_sum(graph: _Graph, shapes: dict, node: onnx.NodeProto
+                  ) -> tuple[onnx.NodeProto, str, str] | None:
+    """(the Mul, w, v) where ``node`` sums ``Mul(w [.., L, 1], v [.., L, d])`` over L with its
+    dims kept and nothing else reads the product; else None."""
+    product = graph.producer(node.input[0])
+    axes = _constant(graph, node.input[1]) if len(node.input) > 1 else None
+    keepdims = next((a.i for a in node.attribute if a.name == "keepdims"), 1)
+    if product is None or product.op_type != "Mul" or axes is None or not keepdims \
+            or len(graph.consumers(product.output[0])) != 1:
+        return None
+    for weights, values in (product.input, product.input[::-1]):
+        w, v = shapes.get(weights), shapes.get(values)
+        if w is not None and v is not None and len(w) == len(v) and w[-1] == 1 != v[-1] \
+                and [int(a) % len(v) for a in np.atleast_1d(axes)] == [len(v) - 2]:
+            return product, weights, values
+    return None
+
+
+def _constant(graph: _Graph, name: str) -> np.ndarray | None:
+    """An initializer's or a Constant node's value (the trace writes ReduceSum axes as the
+    latter), else None."""
+    node = graph.producer(name)
+    if node is None or node.op_type != "Constant":
+        return graph.constants.get(name)
+    value = helper.get_attribute_value(node.attribute[0])
+    return numpy_helper.to_array(value) if isinstance(value, onnx.TensorProto) else np.array(value)

@@ -12,11 +12,13 @@ Two methods (``gcf export --quantize``), both onnxruntime's:
   scenes moved); for offline batches only; ``precision`` "int8", the value such twins carry.
 
 The layers left in fp32 (`KEEP_FP32`, `fp32_nodes`) come from a per-layer analysis of the shipped
-models' static twins: layer groups kept in fp32 in turn, against the share of 2,048 validation
-scenes whose top mode ends within 0.5 m of fp32's. Mode selection is the score head's ranking of
-the encoder's mode features, so near-tied modes flip on small encoder errors; no decoder layer
-moved a top mode. The result, highway / pedestrian: 97 / 98 % within 0.5 m (89 / 94 % before),
-minFDE +0.2 / -0.04 %, about 1.2x fp32's speed at batch 1 and 1.3x at batch 64.
+models' static twins (`studies/int8_layers.py`): layer groups kept in fp32 in turn, against the
+share of 2,048 validation scenes whose top mode ends within 0.5 m of fp32's. Mode selection is the
+score head's ranking of the encoder's mode features, so near-tied modes flip on small encoder
+errors; no decoder layer moved a top mode. The result on the d = 128 models, highway-large /
+pedestrian-large: 97 / 98 % within 0.5 m (89 / 94 % before), minFDE +0.2 / -0.04 %, about 1.2x
+fp32's speed at batch 1 and 1.3x at batch 64. Where that list misses the target, as on the
+d = 64 highway model (89 %), the twin keeps the whole encoder in fp32 (`KEEP_LEVELS`).
 
 `compare` is the twin's part of the export's verification, as `gcf export` prints it: accuracy,
 top-mode agreement with fp32, batch independence of both files and the speed-up.
@@ -37,11 +39,10 @@ from pathlib import Path
 import numpy as np
 import onnx
 import onnxruntime as ort
-from onnx import helper, numpy_helper
 from onnxruntime.quantization import (CalibrationDataReader, CalibrationMethod, QuantFormat,
                                       QuantType, quantize_dynamic, quantize_static)
 
-from gcf_export.fuse import _Graph, symbolic_shapes
+from gcf_export.fuse import weighted_sums_as_matmuls
 from gcf_export.verify import (BATCH_TOLERANCE, BatchReport, batch_independence, session,
                                top_mode_distance)
 from gcf_export.writer import attach_metadata, write_model
@@ -83,20 +84,29 @@ def int8_path(fp32_path: Path) -> Path:
 # layers' attention output projections (pedestrian: 96 -> 98 %).
 KEEP_FP32 = re.compile(r"/(mode_embedding|neighbor_embedding|classifier|regressor"
                        r"|encoder\.0/value|encoder\.\d+/out)/")
+# A static twin takes the first of these exclusion levels, fewest fp32 layers first, whose top
+# mode agrees with fp32's for AGREEMENT_TARGET of the export's validation scenes at no more than
+# MAX_MINFDE_LOSS. On the d = 64 highway model no single layer group lifts `KEEP_FP32`'s 89 % to
+# 95 % (best: the first encoder layer's global attention, 91 %), while the whole encoder, the mode
+# selection, kept in fp32 gives 100 % at -0.1 % minFDE (`python -m studies.int8_layers highway`).
+KEEP_LEVELS = {"analysis": KEEP_FP32,
+               "encoder": re.compile(f"{KEEP_FP32.pattern}|/encoder\\.\\d+/")}
+AGREEMENT_TARGET = 0.95
+MAX_MINFDE_LOSS = 0.005
 
 
-def fp32_nodes(proto: onnx.ModelProto) -> list[str]:
-    """MatMul/Gemm nodes to leave unquantized: those of `KEEP_FP32`, and products of two
+def fp32_nodes(proto: onnx.ModelProto, keep: re.Pattern = KEEP_FP32) -> list[str]:
+    """MatMul/Gemm nodes to leave unquantized: those whose names ``keep`` finds, and products of two
     activations (attention scores and weighted values), whose dynamic scales are per batch and
     whose static ones cost top-mode agreement (highway 97 -> 96 %)."""
     constants = {i.name for i in proto.graph.initializer} | {
         o for n in proto.graph.node if n.op_type == "Constant" for o in n.output}
     return [n.name for n in proto.graph.node if n.op_type in ("MatMul", "Gemm") and (
-        KEEP_FP32.search(n.name) or n.input[1] not in constants)]
+        keep.search(n.name) or n.input[1] not in constants)]
 
 
 def quantize_dynamic_twin(unfused: onnx.ModelProto, fp32_path: Path,
-                          metadata: ModelMetadata) -> Path:
+                          metadata: ModelMetadata) -> Twin:
     """Dynamic int8 weights (per channel) for the weight MatMuls, written beside the fp32 file.
 
     ``unfused`` is the graph with its Linears as MatMul + Add: onnxruntime's dynamic quantizer
@@ -109,7 +119,7 @@ def quantize_dynamic_twin(unfused: onnx.ModelProto, fp32_path: Path,
             quantize_dynamic(str(source), str(raw), weight_type=QuantType.QInt8,
                              op_types_to_quantize=["MatMul"], per_channel=True,
                              nodes_to_exclude=fp32_nodes(unfused))
-        return _write_twin(raw, metadata, DYNAMIC, int8_path(fp32_path))
+        return Twin(_write_twin(raw, metadata, DYNAMIC, int8_path(fp32_path)))
 
 
 class _Scenes(CalibrationDataReader):
@@ -126,67 +136,45 @@ class _Scenes(CalibrationDataReader):
         return next(self._batches, None)
 
 
-def weighted_sums_as_matmuls(proto: onnx.ModelProto) -> int:
-    """Rewrite, in place, each attention-weighted sum ``ReduceSum(Mul(w [.., L, 1], v [.., L, d]),
-    axis -2)`` as ``MatMul(Transpose(w), v)``, the same sum; returns how many.
+@dataclass(frozen=True)
+class LevelTry:
+    """One exclusion level's static twin against fp32, as the export chose among them."""
+    level: str  # a `KEEP_LEVELS` name
+    within: float  # share of scenes whose top mode ends within AGREEMENT_RADIUS of fp32's
+    minfde_change: float
 
-    onnxruntime's transpose optimizer turns those ReduceSums into middle-axis reductions whose
-    summation order follows the batch size. That float noise (1e-5 m in fp32) flips int8
-    roundings downstream: the shipped highway model's static twin moved 160 of the sample's 2,509
-    scenes, by up to 21 m, between batches of 64 and of 1; a MatMul sums each scene alike.
-    """
-    graph, shapes = _Graph(proto), symbolic_shapes(proto)
-    rewritten = 0
-    for node in [n for n in proto.graph.node if n.op_type == "ReduceSum"]:
-        found = _weighted_sum(graph, shapes, node)
-        if found is None:
-            continue
-        product, weights, values = found
-        rank = len(shapes[values])
-        transposed = f"{node.name}/weights_transposed"
-        at = list(proto.graph.node).index(node)
-        proto.graph.node.insert(at, helper.make_node(
-            "MatMul", [transposed, values], [node.output[0]], name=f"{node.name}/MatMul"))
-        proto.graph.node.insert(at, helper.make_node(
-            "Transpose", [weights], [transposed], name=f"{node.name}/Transpose",
-            perm=[*range(rank - 2), rank - 1, rank - 2]))
-        proto.graph.node.remove(node)
-        proto.graph.node.remove(product)
-        rewritten += 1
-    graph.drop_dead()
-    return rewritten
+    @property
+    def meets(self) -> bool:
+        return self.within >= AGREEMENT_TARGET and self.minfde_change <= MAX_MINFDE_LOSS
 
 
-def _weighted_sum(graph: _Graph, shapes: dict, node: onnx.NodeProto
-                  ) -> tuple[onnx.NodeProto, str, str] | None:
-    """(the Mul, w, v) where ``node`` sums ``Mul(w [.., L, 1], v [.., L, d])`` over L with its
-    dims kept and nothing else reads the product; else None."""
-    product = graph.producer(node.input[0])
-    axes = _constant(graph, node.input[1]) if len(node.input) > 1 else None
-    keepdims = next((a.i for a in node.attribute if a.name == "keepdims"), 1)
-    if product is None or product.op_type != "Mul" or axes is None or not keepdims \
-            or len(graph.consumers(product.output[0])) != 1:
-        return None
-    for weights, values in (product.input, product.input[::-1]):
-        w, v = shapes.get(weights), shapes.get(values)
-        if w is not None and v is not None and len(w) == len(v) and w[-1] == 1 != v[-1] \
-                and [int(a) % len(v) for a in np.atleast_1d(axes)] == [len(v) - 2]:
-            return product, weights, values
-    return None
+@dataclass(frozen=True)
+class Twin:
+    path: Path
+    tries: tuple[LevelTry, ...] = ()  # static: the levels tried, the kept one last
 
 
-def _constant(graph: _Graph, name: str) -> np.ndarray | None:
-    """An initializer's or a Constant node's value (the trace writes ReduceSum axes as the
-    latter), else None."""
-    node = graph.producer(name)
-    if node is None or node.op_type != "Constant":
-        return graph.constants.get(name)
-    value = helper.get_attribute_value(node.attribute[0])
-    return numpy_helper.to_array(value) if isinstance(value, onnx.TensorProto) else np.array(value)
+def static_twin(fp32_path: Path, metadata: ModelMetadata, calibration: NormalizedScenes,
+                val: NormalizedScenes) -> Twin:
+    """The static twin of the first `KEEP_LEVELS` level that meets the agreement target on
+    ``val`` (the last level where none does), written beside the fp32 file."""
+    reference = predictions(session(fp32_path), val)
+    tries: list[LevelTry] = []
+    for level, keep in KEEP_LEVELS.items():
+        path = quantize_static_twin(fp32_path, metadata, calibration, keep)
+        outputs = predictions(session(path), val)
+        distance = top_mode_distance(reference[0], outputs[0])
+        fp32_fde, int8_fde = (accuracy(o, val)["minFDE"] for o in (reference, outputs))
+        tries.append(LevelTry(level, float(np.mean(distance <= AGREEMENT_RADIUS)),
+                              (int8_fde - fp32_fde) / fp32_fde))
+        if tries[-1].meets:
+            break
+    return Twin(path, tuple(tries))
 
 
 def quantize_static_twin(fp32_path: Path, metadata: ModelMetadata,
-                         calibration: NormalizedScenes) -> Path:
+                         calibration: NormalizedScenes, keep: re.Pattern = KEEP_FP32,
+                         out: Path | None = None) -> Path:
     """QDQ int8 (uint8 activations, per-channel int8 weights) for the weight MatMul/Gemm layers
     but `fp32_nodes`, activation ranges calibrated on ``calibration``, of the fp32 file's graph
     with its `weighted_sums_as_matmuls`; written beside the fp32 file.
@@ -207,10 +195,10 @@ def quantize_static_twin(fp32_path: Path, metadata: ModelMetadata,
                             per_channel=True, activation_type=QuantType.QUInt8,
                             weight_type=QuantType.QInt8,
                             calibrate_method=CalibrationMethod.Percentile,
-                            nodes_to_exclude=fp32_nodes(proto),
+                            nodes_to_exclude=fp32_nodes(proto, keep),
                             extra_options={"OpTypesToExcludeOutputQuantization":
                                            ["MatMul", "Gemm"]})
-        return _write_twin(raw, metadata, STATIC, int8_path(fp32_path))
+        return _write_twin(raw, metadata, STATIC, out or int8_path(fp32_path))
 
 
 @contextmanager
@@ -249,6 +237,7 @@ class Int8Report:
     fp32_batch: BatchReport  # a scene alone against among others, as onnxruntime runs each file
     int8_batch: BatchReport
     speedup: dict[int, float]  # batch size -> fp32's median CPU time of a run over the twin's
+    tries: tuple[LevelTry, ...] = ()  # static: the exclusion levels tried, the kept one last
 
     @property
     def minfde_change(self) -> float:
@@ -278,10 +267,24 @@ class Int8Report:
             (f"int8 top mode vs fp32's: {self.within:.1%} of scenes end within "
              f"{AGREEMENT_RADIUS:g} m; end-point distance p95 {self.p95:.2f} m, "
              f"p99 {self.p99:.2f} m"),
+            *self._level_lines(),
             _batch_line("FAIL", "fp32", self.fp32_batch),
             _batch_line("WARN" if dynamic else "FAIL", "int8", self.int8_batch) + note,
             (f"int8 speed-up over fp32: {speedups} (onnxruntime, 1 intra-op thread, median CPU "
              f"time of {runs} runs; indicative where other work shares the CPU)")]
+
+
+    def _level_lines(self) -> list[str]:
+        if not self.tries:
+            return []
+        *rejected, kept = self.tries
+        before = "; ".join(f"'{t.level}' gave {t.within:.1%} within {AGREEMENT_RADIUS:g} m, "
+                           f"minFDE {t.minfde_change:+.2%}" for t in rejected)
+        mark = "ok  " if kept.meets else "WARN"
+        return [f"{mark} int8 layers kept in fp32: level '{kept.level}' of "
+                f"{', '.join(KEEP_LEVELS)} (target {AGREEMENT_TARGET:.0%} within "
+                f"{AGREEMENT_RADIUS:g} m, minFDE at most +{MAX_MINFDE_LOSS:.1%})"
+                + (f"; {before}" if before else "")]
 
 
 def _moves(check: BatchReport) -> str:
@@ -333,7 +336,8 @@ def speedups(fp32: ort.InferenceSession, int8: ort.InferenceSession,
     return speedup
 
 
-def compare(fp32: Path, int8: Path, val: NormalizedScenes, method: str) -> Int8Report:
+def compare(fp32: Path, twin_file: Twin, val: NormalizedScenes, method: str) -> Int8Report:
+    int8 = twin_file.path
     reference, twin = session(fp32), session(int8)
     outputs = predictions(reference, val), predictions(twin, val)
     distance = top_mode_distance(outputs[0][0], outputs[1][0])
@@ -342,4 +346,4 @@ def compare(fp32: Path, int8: Path, val: NormalizedScenes, method: str) -> Int8R
         accuracy(outputs[0], val), accuracy(outputs[1], val),
         float(np.mean(distance <= AGREEMENT_RADIUS)), float(np.percentile(distance, 95)),
         float(np.percentile(distance, 99)), batch_independence(reference, val),
-        batch_independence(twin, val), speedups(reference, twin, val))
+        batch_independence(twin, val), speedups(reference, twin, val), twin_file.tries)

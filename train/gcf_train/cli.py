@@ -13,6 +13,7 @@ import typer
 from gcf_rt.atomic import AtomicFile
 from gcf_rt.contract import VARIANTS
 from gcf_rt.errors import GcfError
+from gcf_train.data.synth import SCENARIOS
 
 
 def train(config: str = typer.Option(..., "--config", "-c", help="A shipped preset's name "
@@ -67,11 +68,9 @@ def _against_pretrained(out: Path, best: dict[str, float], init: str) -> str:
 
 def _checkpoint(value: str | None) -> Path | None:
     """A checkpoint file, or a shipped model's name for its checkpoint."""
-    from gcf_train.shipped import checkpoint_path, is_shipped_name
+    from gcf_train.shipped import resolve_checkpoint
 
-    if value is None:
-        return None
-    return checkpoint_path(value) if is_shipped_name(value) else Path(value)
+    return None if value is None else resolve_checkpoint(value)
 
 
 def _torchrun(nproc: int) -> int:
@@ -126,15 +125,15 @@ def evaluate(ckpt: str = typer.Option(..., help="Checkpoint (best.pt), or a ship
             stream.write(json.dumps(result, indent=2) + "\n")
 
 
-def synth(scenario: str = typer.Option("mixed", help="diverge | merge | mixed."),
+def synth(scenario: str = typer.Option("mixed", help=f"{' | '.join(SCENARIOS)}."),
           seed: int = typer.Option(0), duration: float = typer.Option(600.0, help="Seconds."),
           out: Path = typer.Option(..., help="CSV to write (t,agent_id,x,y; 10 Hz, metres).")
           ) -> None:
     """Simulate highway-ramp traffic (IDM car-following, lane changes, ramp decisions)."""
     from gcf_train.data import synth as simulator
 
-    if scenario not in simulator.SCENARIOS:
-        raise GcfError(f"--scenario {scenario!r} is not one of {list(simulator.SCENARIOS)}")
+    if scenario not in SCENARIOS:
+        raise GcfError(f"--scenario {scenario!r} is not one of {list(SCENARIOS)}")
     table = simulator.simulate(scenario, seed, duration)
     simulator.write_tracks_csv(table, out)
     typer.echo(f"{out}: {len(table)} rows, {len(table.agent_names)} vehicles", err=True)

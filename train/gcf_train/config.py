@@ -125,6 +125,28 @@ class LossConfig:
 
 
 @dataclass(frozen=True)
+class DistillConfig:
+    """Knowledge distillation, a cost switch beyond the paper: a small student learns the mode
+    probabilities and trajectories of a large teacher beside the ground truth (losses/distill.py).
+    The student takes the teacher's motion modes, so that its K scores mean the same modes."""
+
+    # The teacher: a checkpoint file, or a shipped model's name ("highway-large"); "" = off.
+    teacher: str = ""
+    # Weight of tau^2 KL(teacher || student) over the K mode probabilities at temperature tau.
+    cls_weight: float = 1.0
+    # Weight of the SmoothL1 distance from the student's trajectory to the teacher's, both
+    # decoded from the training mode (the one closest to the ground truth).
+    reg_weight: float = 1.0
+    temperature: float = 1.0
+
+    def check(self) -> None:
+        for key, ok in {"cls_weight": self.cls_weight >= 0, "reg_weight": self.reg_weight >= 0,
+                        "temperature": self.temperature > 0}.items():
+            if not ok:
+                raise GcfError(f"distill.{key}={getattr(self, key)!r} is out of range")
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     # The most epochs; with `patience` > 0 training stops earlier on a validation plateau.
     epochs: int = 30
@@ -199,6 +221,7 @@ class RunConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    distill: DistillConfig = field(default_factory=DistillConfig)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -219,6 +242,7 @@ class RunConfig:
         _check_choice("train.precision", self.train.precision, ("fp32", "bf16"))
         _check_choice("train.device", self.train.device, ("cpu", "cuda", "auto"))
         self.train.check()
+        self.distill.check()
         _check_choice("loss.soft_label_distance", self.loss.soft_label_distance,
                       ("norm", "squared"))
         check_top_k(self.model.top_k, self.model.k_modes,
@@ -233,7 +257,7 @@ class RunConfig:
 
 
 _CLASSES = {"data": DataConfig, "scene": SceneSpec, "model": ModelConfig, "loss": LossConfig,
-            "train": TrainConfig}
+            "train": TrainConfig, "distill": DistillConfig}
 
 
 def _check_choice(key: str, value: str, allowed: tuple[str, ...]) -> None:
@@ -278,7 +302,8 @@ _RENAMED_DATA_KEYS = {"scene": "held_out_scene"}
 # Keys whose default became the chosen recipe after checkpoints were saved without them: such a
 # checkpoint was trained with the old default.
 _LEGACY_DEFAULTS = {"model": {"mae_attention": "literal", "hid_context_norm": "none"},
-                    "train": {"lr_schedule": "constant", "warmup_epochs": 0.0, "patience": 0}}
+                    "train": {"lr_schedule": "constant", "warmup_epochs": 0.0, "patience": 0,
+                              "patience_steps": 0}}
 _OLD_COLUMN_KEYS = {"time_col": "time", "id_col": "agent", "x_col": "x", "y_col": "y"}
 
 

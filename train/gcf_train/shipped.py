@@ -25,6 +25,11 @@ def is_shipped_name(value: str | Path) -> bool:
     return str(value) in {entry.name for entry in REGISTRY}
 
 
+def resolve_checkpoint(value: str | Path) -> Path:
+    """A checkpoint file, or a shipped model's name (``highway``) for its checkpoint."""
+    return checkpoint_path(str(value)) if is_shipped_name(value) else Path(value)
+
+
 def score_split(name: str) -> str:
     from gcf_train.config import load_config
 

@@ -27,6 +27,7 @@ from gcf_train.checkpoint import load_checkpoint, save_checkpoint
 from gcf_train.config import RunConfig, TrainConfig, with_updates
 from gcf_train.data.sources import load_split
 from gcf_train.inference import predict_normalized
+from gcf_train.losses.distill import DistillationLoss, load_teacher
 from gcf_train.losses.objective import GcfObjective
 from gcf_train.losses.soft_label import mode_distances
 from gcf_train.metrics.min_ade import MinADE
@@ -34,6 +35,7 @@ from gcf_train.metrics.min_fde import MinFDE
 from gcf_train.model import GContextFormer
 from gcf_train.modes import fit_motion_modes, mode_bank_futures
 from gcf_train.schedule import learning_rate
+from gcf_train.shipped import resolve_checkpoint
 
 
 def load_splits(config: RunConfig, world: dist.World) -> tuple[Scenes, Scenes]:
@@ -184,9 +186,11 @@ def _keep_logged_epochs(log: Path, epochs_done: int) -> None:
 
 
 def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
-           train_scenes: Scenes, world: dist.World, device: torch.device) -> RunState:
+           train_scenes: Scenes, world: dist.World, device: torch.device,
+           teacher: GContextFormer | None) -> RunState:
     """The state of OUT/last.pt (``resume``), or a new run: fresh optimizer, and either the
-    weights and modes of ``init`` or fresh ones with motion modes fitted to the data."""
+    weights and modes of ``init`` or fresh weights with the teacher's motion modes, or modes
+    fitted to the data."""
     last = out_dir / "last.pt"
     if resume and last.is_file():
         saved = load_checkpoint(last)
@@ -206,6 +210,11 @@ def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
                         saved.raw.get("best_epoch", saved.epoch), saved.raw["best_val_metrics"])
     if init is not None:  # every rank reads the same file: nothing to broadcast
         core = warm_start(config, init, device)
+        if teacher is not None and not torch.equal(core.modes, teacher.modes):
+            raise GcfError("--init and distill.teacher have different motion modes, so the "
+                           "teacher's mode probabilities cannot teach this model", path=str(init))
+    elif teacher is not None:  # the same file on every rank, too
+        core = GContextFormer(config.model, config.scene, teacher.modes.cpu()).to(device)
     else:
         shape = (config.model.k_modes, config.scene.t_pred, 2)
         modes = motion_modes(train_scenes, config) if world.is_main else None
@@ -216,8 +225,9 @@ def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
     return RunState(core, torch.optim.Adam(core.parameters(), lr=config.train.lr))
 
 
-def _train_epoch(model, state: RunState, objective, data: Scenes, config: RunConfig, epoch: int,
-                 sampler: dist.EpochSampler, world: dist.World, device: torch.device,
+def _train_epoch(model, state: RunState, objective, distiller: DistillationLoss | None,
+                 data: Scenes, config: RunConfig, epoch: int, sampler: dist.EpochSampler,
+                 world: dist.World, device: torch.device,
                  on_batch: Callable[[int, float], None]) -> dict[str, float]:
     model.train()
     core, optimizer = state.core, state.optimizer
@@ -239,9 +249,14 @@ def _train_epoch(model, state: RunState, objective, data: Scenes, config: RunCon
             # DDP all-reduces the gradients on the last pass only.
             last = i == len(chunks) - 1
             with model.no_sync() if world.distributed and not last else nullcontext():
+                mode_index = distances.argmin(-1)
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
-                    trajectory, scores = model(obs, nbr, mask, distances.argmin(-1))
+                    trajectory, scores = model(obs, nbr, mask, mode_index)
+                    if distiller is not None:
+                        taught = distiller(trajectory, scores, obs, nbr, mask, mode_index)
                 parts = objective(trajectory.float(), scores.float(), future, distances)
+                if distiller is not None:
+                    parts["loss"] = parts["loss"] + taught["distill"].float()
                 # DDP averages gradients over ranks; weighting each pass by its share of the
                 # global batch makes the sum the gradient of the global batch's mean loss, even
                 # when the shards differ by one scene.
@@ -303,11 +318,15 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
             print("warning: train.precision=bf16 on a device without native bf16 (no "
                   f"{' or '.join(dist.NATIVE_BF16_FLAGS)}): autocast is emulated and slower "
                   "than fp32", flush=True)
-    state = _start(config, out_dir, resume, init, train_scenes, world, device)
+    teacher = (load_teacher(config, resolve_checkpoint(config.distill.teacher), device)
+               if config.distill.teacher else None)
+    state = _start(config, out_dir, resume, init, train_scenes, world, device, teacher)
     if init is not None and state.start_epoch == 0:  # a resumed warm start has its score
         _score_pretrained(state, val_scenes, config, init, out_dir, world)
     model = dist.wrap(world, state.core, device)
     objective = GcfObjective(config.loss)
+    distiller = (None if teacher is None
+                 else DistillationLoss(teacher, config.distill, config.loss.smooth_l1_beta))
     n_train, epochs = len(train_scenes), config.train.epochs
     sampler = dist.EpochSampler(n_train, config.train.batch_size, config.train.seed, world)
     patience = patience_epochs(config.train, len(sampler))
@@ -335,7 +354,8 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
             torch.manual_seed(config.train.seed * 100003 + epoch + 7919 * world.rank)
             tic = time.perf_counter()
             losses = _train_epoch(
-                model, state, objective, train_scenes, config, epoch, sampler, world, device,
+                model, state, objective, distiller, train_scenes, config, epoch, sampler, world,
+                device,
                 lambda n, loss: progress.update(task, advance=n,
                                                 status=f"epoch {epoch + 1} loss {loss:.3f}"))
             train_s = time.perf_counter() - tic
