@@ -35,7 +35,7 @@ from gcf_export.writer import DEFAULT_OPSET
 from gcf_train.checkpoint import Checkpoint, load_checkpoint
 from gcf_train.losses.distill import DistillationLoss, load_teacher
 from gcf_train.losses.objective import GcfObjective
-from gcf_train.shipped import resolve_checkpoint
+from gcf_train.shipped import checkpoint_path, resolve_checkpoint
 from studies import accuracy_plan, accuracy_report, accuracy_results, runner
 from studies import form_cost
 
@@ -116,16 +116,27 @@ def trained() -> dict[str, dict]:
             if path.is_file()}
 
 
-def checkpoint_of(name: str) -> Path:
-    """The selected checkpoint of a point: today's is the shipped or the zoo's."""
-    if name.endswith(f"-{REFERENCE}"):
-        data = name.split("-")[0]
-        if data == "synth":
-            from gcf_train.shipped import checkpoint_path
+# The shipped model each data set's chosen point became (scripts/ship_model.sh copies its best.pt).
+SHIPPED_FROM = {"synth": "highway"}
 
+
+def checkpoint_of(name: str) -> Path:
+    """The selected checkpoint of a point: today's is the shipped or the zoo's; a chosen point
+    whose run is not here is the shipped model it became, where that checkpoint's validation
+    minFDE is the point's record's."""
+    data = name.split("-")[0]
+    if name.endswith(f"-{REFERENCE}"):
+        if data == "synth":
             return checkpoint_path("highway-large")  # the shipped model before this study
         return ROOT / "models" / "zoo" / f"{data}-gcf-s0.pt"
-    return ROOT / RUNS / name / "best.pt"
+    run = ROOT / RUNS / name / "best.pt"
+    if not run.is_file() and CHOSEN.get(data) == name and data in SHIPPED_FROM:
+        shipped = checkpoint_path(SHIPPED_FROM[data])
+        record = json.loads(record_path(name).read_text())
+        if abs(load_checkpoint(shipped).val_metrics["minFDE"]
+               - best_validation(record)["minFDE"]) < 1e-6:
+            return shipped
+    return run
 
 
 def distiller_of(ckpt: Checkpoint) -> DistillationLoss | None:
@@ -160,12 +171,18 @@ def time_point(ckpt: Checkpoint, work: Path) -> dict:
 
 
 def time_all() -> Path:
-    """Time every trained point in one run; one record for the lot."""
+    """Time, in one run, today's models and every trained point whose checkpoint is here (a
+    point trained on another machine keeps the timing of the run it was in); one record."""
     cores = pin_to_two_cores()
     timed = {}
     for name in trained():
+        path = checkpoint_of(name)
+        if not path.is_file():
+            print(f"{name:28s} no checkpoint here ({path.relative_to(ROOT)}): keeps its timing",
+                  flush=True)
+            continue
         with tempfile.TemporaryDirectory() as tmp:
-            timed[name] = time_point(load_checkpoint(checkpoint_of(name)), Path(tmp))
+            timed[name] = time_point(load_checkpoint(path), Path(tmp))
         row = timed[name]
         print(f"{name:28s} {row['mflops_per_agent']:6.1f} MFLOP  "
               f"{row['train_samples_per_s']:6.0f} samples/s  C++ "
@@ -177,9 +194,22 @@ def time_all() -> Path:
         "step_batch": form_cost.BATCH, "points": timed})
 
 
-def latest_timing() -> dict:
-    files = sorted(RECORDS.glob("timing-*.json"))
-    return json.loads(files[-1].read_text()) if files else {"points": {}}
+class Timed(NamedTuple):
+    """A point's timing and today's model's in the same run, which its ratio is taken against."""
+    date: str
+    cost: dict
+    reference: dict | None
+
+
+def timings() -> dict[str, Timed]:
+    """Each point's latest timing (``timing-<date>.json``, oldest first, a later run wins)."""
+    latest: dict[str, Timed] = {}
+    for path in sorted(RECORDS.glob("timing-*.json")):
+        run = json.loads(path.read_text())
+        for name, cost in run["points"].items():
+            reference = run["points"].get(f"{name.split('-')[0]}-gcf-{REFERENCE}")
+            latest[name] = Timed(run["date"], cost, reference)
+    return latest
 
 
 def best_validation(record: dict) -> dict:
@@ -191,17 +221,28 @@ class Row(NamedTuple):
     data: str
     epochs: int
     val: dict  # the selected epoch's validation minADE / minFDE
-    cost: dict | None  # the timing record's entry; None before ``--time``
+    timed: Timed | None  # None before ``--time``
+
+    @property
+    def cost(self) -> dict | None:
+        return self.timed.cost if self.timed else None
+
+    @property
+    def ratio(self) -> float | None:
+        """C++ cost per agent against today's model's, timed in the same run."""
+        if not (self.timed and self.timed.reference):
+            return None
+        return cpp_cost(self.cost) / cpp_cost(self.timed.reference)
 
 
-def rows(records: dict[str, dict], timing: dict) -> list[Row]:
+def rows(records: dict[str, dict], timed: dict[str, Timed]) -> list[Row]:
     return [Row(name, name.split("-")[0], record["epochs"], best_validation(record),
-                timing["points"].get(name)) for name, record in records.items()]
+                timed.get(name)) for name, record in records.items()]
 
 
-def cpp_cost(row: Row) -> float:
+def cpp_cost(cost: dict) -> float:
     """The figure the goal is set on: C++ end to end per agent, batch 64, 1 thread."""
-    return row.cost["cpp_ms_per_agent"]["b64_t1"]
+    return cost["cpp_ms_per_agent"]["b64_t1"]
 
 
 def table(data_rows: list[Row]) -> str:
@@ -209,21 +250,21 @@ def table(data_rows: list[Row]) -> str:
     today = next((r for r in data_rows if r.name.endswith(REFERENCE)), None)
     lines = ["| point | epochs | validation minADE / minFDE | minFDE vs today | MFLOP/agent | "
              "train samples/s | C++ ms/agent: b1 t1 / b64 t1 / b1 t2 / b64 t2 | "
-             "C++ b64 t1 vs today |", "|" + "---|" * 8]
-    for row in sorted(data_rows, key=lambda r: (cpp_cost(r) if r.cost else np.inf, r.name)):
+             "C++ b64 t1 vs today (same run) | timed |", "|" + "---|" * 9]
+    for row in sorted(data_rows, key=lambda r: (r.ratio if r.ratio is not None else np.inf,
+                                                r.name)):
         change = (f"{accuracy_report.change('minFDE', row.val, today.val):+.1f} %"
                   if today else "")
         cells = [row.name, str(row.epochs), accuracy_report.pair(row.val["minADE"],
                                                                   row.val["minFDE"]), change]
         if row.cost:
             cpp = row.cost["cpp_ms_per_agent"]
-            ratio = f"{cpp_cost(row) / cpp_cost(today):.2f}x" if today and today.cost else ""
             cells += [f"{row.cost['mflops_per_agent']:.1f}",
                       f"{row.cost['train_samples_per_s']:.0f}",
                       " / ".join(f"{cpp[f'b{b}_t{t}']:.3f}" for t in THREADS for b in BATCHES),
-                      ratio]
+                      f"{row.ratio:.2f}x" if row.ratio is not None else "", row.timed.date]
         else:
-            cells += ["not timed", "", "", ""]
+            cells += ["not timed", "", "", "", ""]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -240,9 +281,11 @@ def pareto_front(points: list[tuple[float, float]]) -> list[int]:
 
 
 def plot_pareto(data_rows: list[Row], data: str, chosen: str | None, out: Path) -> Path | None:
-    """C++ ms per agent (batch 64, 1 thread) against validation minFDE, the front joined, today's
-    model a square and the chosen point a star."""
-    timed = [r for r in data_rows if r.cost]
+    """C++ cost per agent (batch 64, 1 thread) against validation minFDE, the front joined,
+    today's model a square and the chosen point a star. The cost is in today's model's ms per
+    agent of the latest run: each point's ratio to today's, timed in the same run, times that,
+    so that points timed in different runs compare."""
+    timed = [r for r in data_rows if r.ratio is not None]
     if not timed:
         return None
     from matplotlib.figure import Figure
@@ -251,7 +294,8 @@ def plot_pareto(data_rows: list[Row], data: str, chosen: str | None, out: Path) 
 
     figure = Figure(figsize=(6.5, 4.2), layout="constrained")
     axes = figure.add_subplot()
-    xy = [(cpp_cost(r), r.val["minFDE"]) for r in timed]
+    today = max((r.timed for r in timed if r.name.endswith(REFERENCE)), key=lambda t: t.date)
+    xy = [(r.ratio * cpp_cost(today.cost), r.val["minFDE"]) for r in timed]
     front = pareto_front(xy)
     axes.plot([xy[i][0] for i in front], [xy[i][1] for i in front], color="0.7", zorder=1,
               label="Pareto front")
@@ -262,7 +306,7 @@ def plot_pareto(data_rows: list[Row], data: str, chosen: str | None, out: Path) 
         axes.scatter([x], [y], zorder=2, **style)
         axes.annotate(row.name.split("-", 1)[1], (x, y), fontsize=7, xytext=(4, 3),
                       textcoords="offset points")
-    axes.set(xlabel="C++ end to end, ms per agent (batch 64, 1 thread)",
+    axes.set(xlabel=f"C++ end to end, ms per agent (batch 64, 1 thread; as timed {today.date})",
              ylabel="validation minFDE (m)", title=f"{data}: cost against accuracy")
     axes.legend(loc="upper right", fontsize=8)
     path = out / f"cost-pareto-{data}.png"
@@ -276,11 +320,12 @@ CHOSEN: dict[str, str] = {"synth": "synth-gcf-d64-dot-k100"}
 
 
 def summarize() -> str:
-    records, timing = trained(), latest_timing()
-    all_rows = rows(records, timing)
-    parts = [f"Timing: `{timing.get('command', 'not run yet')}` on "
-             f"{timing.get('machine', {}).get('cpu', '?')}, {timing.get('date', '')}; "
-             "per agent = the call's p50 divided by the batch.\n"]
+    timed = timings()
+    all_rows = rows(trained(), timed)
+    runs = sorted({t.date for t in timed.values()})
+    parts = [f"Timing: `python -m studies.cost --time`, runs of {', '.join(runs) or 'none yet'} "
+             "(each with today's models, which each point's ratio is taken against); per agent = "
+             "the call's p50 divided by the batch.\n"]
     for data in DATA:
         data_rows = [r for r in all_rows if r.data == data]
         if not data_rows:
