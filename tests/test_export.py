@@ -15,6 +15,7 @@ from typer.testing import CliRunner
 
 from gcf_export.export import export
 from gcf_export.fuse import optimized_graph
+from gcf_export.writer import DEFAULT_OPSET
 from gcf_rt.contract import INPUT_NAMES, KEY_PREFIX, OUTPUT_NAMES, ModelMetadata
 from gcf_rt.errors import GcfError
 from gcf_rt.session import read_metadata
@@ -143,7 +144,10 @@ def test_read_metadata_refuses_a_foreign_model(tmp_path):
                                    [onnx.helper.make_tensor_value_info("x", 1, [1])],
                                    [onnx.helper.make_tensor_value_info("y", 1, [1])])
     path = tmp_path / "foreign.onnx"
-    onnx.save(onnx.helper.make_model(graph), str(path))
+    # the opset the exports use: onnx's newest may be newer than onnxruntime reads
+    model = onnx.helper.make_model(graph, opset_imports=[onnx.helper.make_opsetid("",
+                                                                                DEFAULT_OPSET)])
+    onnx.save(model, str(path))
     with pytest.raises(GcfError, match="not a gcf export"):
         read_metadata(str(path))
 
