@@ -33,9 +33,9 @@ from gcf_export.export import metadata_for, write_exports
 from gcf_export.graph import example_inputs
 from gcf_export.writer import DEFAULT_OPSET
 from gcf_train.checkpoint import Checkpoint, load_checkpoint
-from gcf_train.losses.distill import DistillationLoss, load_teacher
+from gcf_train.losses.distill import distiller_for
 from gcf_train.losses.objective import GcfObjective
-from gcf_train.shipped import checkpoint_path, resolve_checkpoint
+from gcf_train.shipped import checkpoint_path
 from studies import accuracy_plan, accuracy_report, accuracy_results, runner
 from studies import form_cost
 
@@ -93,6 +93,11 @@ POINTS = [
 DATA = ("synth", "zara1", "univ")
 
 
+def reference_name(data: str) -> str:
+    """The point name of a data set's current model."""
+    return f"{data}-gcf-{REFERENCE}"
+
+
 def record_path(name: str) -> Path:
     return RECORDS / f"{name}.json"
 
@@ -109,7 +114,7 @@ def train_point(p: Point, threads: int) -> str:
 
 def trained() -> dict[str, dict]:
     """Every point with a record, today's models (the accuracy study's records) among them."""
-    records = {f"{data}-gcf-{REFERENCE}": accuracy_results.record_path(f"{data}-gcf-s0")
+    records = {reference_name(data): accuracy_results.record_path(f"{data}-gcf-s0")
                for data in DATA}
     records |= {p.name: record_path(p.name) for p in POINTS}
     return {name: json.loads(path.read_text()) for name, path in records.items()
@@ -139,23 +144,15 @@ def checkpoint_of(name: str) -> Path:
     return run
 
 
-def distiller_of(ckpt: Checkpoint) -> DistillationLoss | None:
-    """The teacher's terms of a distilled point, whose forward pass each training step pays."""
-    config = ckpt.config
-    if not config.distill.teacher:
-        return None
-    teacher = load_teacher(config, resolve_checkpoint(config.distill.teacher), torch.device("cpu"))
-    return DistillationLoss(teacher, config.distill, config.loss.smooth_l1_beta)
-
-
 def time_point(ckpt: Checkpoint, work: Path) -> dict:
     """FLOPs per agent, training samples/s and C++ end-to-end ms per agent of one checkpoint."""
     model = ckpt.model.eval()
     torch.manual_seed(0)
     flops = flops_per_scene(model, example_inputs(model, 64), ckpt.config.model.top_k)
     torch.set_num_threads(1)
+    # a distilled point's step pays its teacher's forward pass too
     step = form_cost.step_samples_per_s(ckpt.model.train(), GcfObjective(ckpt.config.loss), False, 4,
-                                        distiller_of(ckpt))
+                                        distiller_for(ckpt.config, torch.device("cpu")))
     metadata = metadata_for(ckpt, ckpt.config.model.top_k, ckpt.spec.n_max, with_attention=False)
     onnx = work / "model.onnx"
     write_exports(ckpt.model.eval(), metadata, onnx, DEFAULT_OPSET)
@@ -207,7 +204,7 @@ def timings() -> dict[str, Timed]:
     for path in sorted(RECORDS.glob("timing-*.json")):
         run = json.loads(path.read_text())
         for name, cost in run["points"].items():
-            reference = run["points"].get(f"{name.split('-')[0]}-gcf-{REFERENCE}")
+            reference = run["points"].get(reference_name(name.split("-")[0]))
             latest[name] = Timed(run["date"], cost, reference)
     return latest
 

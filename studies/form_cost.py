@@ -53,12 +53,12 @@ def step_samples_per_s(model: GContextFormer, objective: GcfObjective, bf16: boo
     for _ in range(steps + 1):  # the first step warms the allocator and kernels up
         tic = time.perf_counter()
         distances = mode_distances(future, model.modes)
+        mode_index = distances.argmin(-1)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            trajectory, scores = model(obs, nbr, mask, distances.argmin(-1))
+            trajectory, scores = model(obs, nbr, mask, mode_index)
         loss = objective(trajectory.float(), scores.float(), future, distances)["loss"]
         if distiller is not None:
-            loss = loss + distiller(trajectory, scores, obs, nbr, mask,
-                                    distances.argmin(-1))["distill"]
+            loss = loss + distiller(trajectory, scores, obs, nbr, mask, mode_index)["distill"]
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

@@ -19,13 +19,12 @@ import re
 import tempfile
 from pathlib import Path
 
-import numpy as np
 import onnx
 
 from gcf_export.export import validation_scenes
-from gcf_export.quantize import (AGREEMENT_RADIUS, KEEP_FP32, accuracy, fp32_nodes, predictions,
-                                 quantize_static_twin)
-from gcf_export.verify import session, top_mode_distance
+from gcf_export.quantize import (AGREEMENT_RADIUS, KEEP_FP32, agreement, fp32_nodes,
+                                 keeping_also, predictions, quantize_static_twin)
+from gcf_export.verify import session
 from gcf_rt.registry import registered
 from gcf_rt.session import read_metadata
 from gcf_train.checkpoint import load_checkpoint
@@ -52,7 +51,7 @@ def layer_groups(proto: onnx.ModelProto) -> list[str]:
 def group_pattern(group: str) -> re.Pattern:
     """Today's exclusions plus every layer of ``group`` (``encoder.0/global`` takes
     global_query, global_key and global_value)."""
-    return re.compile(f"{KEEP_FP32.pattern}|^/{re.escape(group)}")
+    return keeping_also(f"^/{re.escape(group)}")
 
 
 def score(fp32: Path, keep: re.Pattern, calibration, val, reference) -> dict:
@@ -60,14 +59,10 @@ def score(fp32: Path, keep: re.Pattern, calibration, val, reference) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         twin = quantize_static_twin(fp32, read_metadata(fp32), calibration, keep,
                                     Path(tmp) / "twin.onnx")
-        outputs = predictions(session(twin), val)
+        agreed = agreement(reference, predictions(session(twin), val), val)
         quantized = len([n for n in onnx.load(str(twin)).graph.node
                          if n.op_type == "DequantizeLinear"])
-    distance = top_mode_distance(reference[0], outputs[0])
-    fp32_fde, int8_fde = accuracy(reference, val)["minFDE"], accuracy(outputs, val)["minFDE"]
-    return {"within": float(np.mean(distance <= AGREEMENT_RADIUS)),
-            "p95_m": float(np.percentile(distance, 95)),
-            "minFDE_change": (int8_fde - fp32_fde) / fp32_fde,
+    return {"within": agreed.within, "p95_m": agreed.p95, "minFDE_change": agreed.minfde_change,
             "dequantize_nodes": quantized}
 
 
@@ -79,7 +74,7 @@ def analyse(name: str, extra: list[str]) -> dict:
     rows = {"today": score(fp32, KEEP_FP32, calibration, val, reference)}
     print(f"{name}: today {_line(rows['today'])}", flush=True)
     patterns = {g: group_pattern(g) for g in layer_groups(onnx.load(str(fp32)))}
-    patterns |= {f"keep {p}": re.compile(f"{KEEP_FP32.pattern}|{p}") for p in extra}
+    patterns |= {f"keep {p}": keeping_also(p) for p in extra}
     for label, pattern in patterns.items():
         rows[label] = score(fp32, pattern, calibration, val, reference)
         print(f"{name}: + {label:24s} {_line(rows[label])}", flush=True)

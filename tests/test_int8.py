@@ -136,9 +136,9 @@ def test_excluded_layers_stay_fp32_and_the_others_run_int8(static):
 
 def test_the_first_exclusion_level_that_meets_the_target_is_kept(static):
     (kept,) = static.int8_accuracy.tries
-    assert kept.level == next(iter(int8.KEEP_LEVELS)) and kept.meets
-    assert kept.within == pytest.approx(static.int8_accuracy.within)
-    assert kept.minfde_change == pytest.approx(static.int8_accuracy.minfde_change)
+    assert kept.level == next(iter(int8.KEEP_LEVELS)) and kept.agreement.meets
+    assert kept.agreement.within == pytest.approx(static.int8_accuracy.within)
+    assert kept.agreement.minfde_change == pytest.approx(static.int8_accuracy.minfde_change)
     line = next(x for x in static.int8_accuracy.lines() if "layers kept in fp32" in x)
     assert line.startswith("ok   int8 layers kept in fp32: level 'analysis'"), line
 
@@ -149,7 +149,7 @@ def test_a_twin_that_misses_the_target_keeps_the_encoder_in_fp32(smoke_run, tmp_
     result = _export(smoke_run, tmp_path_factory, "int8")
     report = result.int8_accuracy
     assert [t.level for t in report.tries] == list(int8.KEEP_LEVELS) == ["analysis", "encoder"]
-    assert report.tries[-1].within == pytest.approx(report.within)
+    assert report.tries[-1].agreement.within == pytest.approx(report.within)
     proto = onnx.load(str(result.int8_path))
     produced_by = {o: n.op_type for n in proto.graph.node for o in n.output}
     dequantized = {n.name for n in proto.graph.node
@@ -160,7 +160,7 @@ def test_a_twin_that_misses_the_target_keeps_the_encoder_in_fp32(smoke_run, tmp_
     assert {"/decoder.0/gate/Gemm", "/decoder.0/ffn/net/net.0/Gemm"} <= dequantized
     line = next(x for x in report.lines() if "layers kept in fp32" in x)
     assert line.startswith("WARN int8 layers kept in fp32: level 'encoder'"), line
-    assert f"'analysis' gave {report.tries[0].within:.1%} within 0.5 m" in line
+    assert f"'analysis' gave {report.tries[0].agreement.within:.1%} within 0.5 m" in line
 
 
 def test_weighted_sums_become_matmuls_of_the_same_value(static, val, tmp_path):

@@ -89,8 +89,12 @@ KEEP_FP32 = re.compile(r"/(mode_embedding|neighbor_embedding|classifier|regresso
 # MAX_MINFDE_LOSS. On the d = 64 highway model no single layer group lifts `KEEP_FP32`'s 89 % to
 # 95 % (best: the first encoder layer's global attention, 91 %), while the whole encoder, the mode
 # selection, kept in fp32 gives 100 % at -0.1 % minFDE (`python -m studies.int8_layers highway`).
-KEEP_LEVELS = {"analysis": KEEP_FP32,
-               "encoder": re.compile(f"{KEEP_FP32.pattern}|/encoder\\.\\d+/")}
+def keeping_also(pattern: str) -> re.Pattern:
+    """`KEEP_FP32` and the layers ``pattern`` finds."""
+    return re.compile(f"{KEEP_FP32.pattern}|{pattern}")
+
+
+KEEP_LEVELS = {"analysis": KEEP_FP32, "encoder": keeping_also(r"/encoder\.\d+/")}
 AGREEMENT_TARGET = 0.95
 MAX_MINFDE_LOSS = 0.005
 
@@ -137,15 +141,38 @@ class _Scenes(CalibrationDataReader):
 
 
 @dataclass(frozen=True)
-class LevelTry:
-    """One exclusion level's static twin against fp32, as the export chose among them."""
-    level: str  # a `KEEP_LEVELS` name
+class Agreement:
+    """How a twin's outputs answer against fp32's on the same validation scenes."""
+    fp32: dict[str, float]  # minADE, minFDE
+    int8: dict[str, float]
     within: float  # share of scenes whose top mode ends within AGREEMENT_RADIUS of fp32's
-    minfde_change: float
+    p95: float  # metres between the two top modes' end points
+    p99: float
+
+    @property
+    def minfde_change(self) -> float:
+        return (self.int8["minFDE"] - self.fp32["minFDE"]) / self.fp32["minFDE"]
 
     @property
     def meets(self) -> bool:
+        """Whether the twin meets the export's target (`AGREEMENT_TARGET`, `MAX_MINFDE_LOSS`)."""
         return self.within >= AGREEMENT_TARGET and self.minfde_change <= MAX_MINFDE_LOSS
+
+
+def agreement(reference: tuple[np.ndarray, np.ndarray], outputs: tuple[np.ndarray, np.ndarray],
+              val: NormalizedScenes) -> Agreement:
+    """A twin's `predictions` against fp32's ``reference`` on ``val``."""
+    distance = top_mode_distance(reference[0], outputs[0])
+    return Agreement(accuracy(reference, val), accuracy(outputs, val),
+                     float(np.mean(distance <= AGREEMENT_RADIUS)),
+                     float(np.percentile(distance, 95)), float(np.percentile(distance, 99)))
+
+
+@dataclass(frozen=True)
+class LevelTry:
+    """One exclusion level's static twin against fp32, as the export chose among them."""
+    level: str  # a `KEEP_LEVELS` name
+    agreement: Agreement
 
 
 @dataclass(frozen=True)
@@ -162,12 +189,8 @@ def static_twin(fp32_path: Path, metadata: ModelMetadata, calibration: Normalize
     tries: list[LevelTry] = []
     for level, keep in KEEP_LEVELS.items():
         path = quantize_static_twin(fp32_path, metadata, calibration, keep)
-        outputs = predictions(session(path), val)
-        distance = top_mode_distance(reference[0], outputs[0])
-        fp32_fde, int8_fde = (accuracy(o, val)["minFDE"] for o in (reference, outputs))
-        tries.append(LevelTry(level, float(np.mean(distance <= AGREEMENT_RADIUS)),
-                              (int8_fde - fp32_fde) / fp32_fde))
-        if tries[-1].meets:
+        tries.append(LevelTry(level, agreement(reference, predictions(session(path), val), val)))
+        if tries[-1].agreement.meets:
             break
     return Twin(path, tuple(tries))
 
@@ -222,26 +245,17 @@ def _write_twin(raw: Path, metadata: ModelMetadata, method: str, out: Path) -> P
     return out
 
 
-@dataclass
-class Int8Report:
+@dataclass(frozen=True)
+class Int8Report(Agreement):
     """How an int8 twin answers against its fp32 file, on the export's validation scenes."""
     method: str
     scenes: int
     fp32_bytes: int
     int8_bytes: int
-    fp32: dict[str, float]  # minADE, minFDE
-    int8: dict[str, float]
-    within: float  # share of scenes whose top mode ends within AGREEMENT_RADIUS of fp32's
-    p95: float  # metres between the two top modes' end points
-    p99: float
     fp32_batch: BatchReport  # a scene alone against among others, as onnxruntime runs each file
     int8_batch: BatchReport
     speedup: dict[int, float]  # batch size -> fp32's median CPU time of a run over the twin's
     tries: tuple[LevelTry, ...] = ()  # static: the exclusion levels tried, the kept one last
-
-    @property
-    def minfde_change(self) -> float:
-        return (self.int8["minFDE"] - self.fp32["minFDE"]) / self.fp32["minFDE"]
 
     @property
     def problem(self) -> str | None:
@@ -278,9 +292,10 @@ class Int8Report:
         if not self.tries:
             return []
         *rejected, kept = self.tries
-        before = "; ".join(f"'{t.level}' gave {t.within:.1%} within {AGREEMENT_RADIUS:g} m, "
-                           f"minFDE {t.minfde_change:+.2%}" for t in rejected)
-        mark = "ok  " if kept.meets else "WARN"
+        before = "; ".join(f"'{t.level}' gave {t.agreement.within:.1%} within "
+                           f"{AGREEMENT_RADIUS:g} m, minFDE {t.agreement.minfde_change:+.2%}"
+                           for t in rejected)
+        mark = "ok  " if kept.agreement.meets else "WARN"
         return [f"{mark} int8 layers kept in fp32: level '{kept.level}' of "
                 f"{', '.join(KEEP_LEVELS)} (target {AGREEMENT_TARGET:.0%} within "
                 f"{AGREEMENT_RADIUS:g} m, minFDE at most +{MAX_MINFDE_LOSS:.1%})"
@@ -337,13 +352,14 @@ def speedups(fp32: ort.InferenceSession, int8: ort.InferenceSession,
 
 
 def compare(fp32: Path, twin_file: Twin, val: NormalizedScenes, method: str) -> Int8Report:
+    """The twin's checks against fp32 on ``val``; a static twin's agreement is the one its
+    exclusion level was chosen by, on the same scenes."""
     int8 = twin_file.path
     reference, twin = session(fp32), session(int8)
-    outputs = predictions(reference, val), predictions(twin, val)
-    distance = top_mode_distance(outputs[0][0], outputs[1][0])
+    agreed = (twin_file.tries[-1].agreement if twin_file.tries else
+              agreement(predictions(reference, val), predictions(twin, val), val))
     return Int8Report(
-        method, len(val.target_obs), fp32.stat().st_size, int8.stat().st_size,
-        accuracy(outputs[0], val), accuracy(outputs[1], val),
-        float(np.mean(distance <= AGREEMENT_RADIUS)), float(np.percentile(distance, 95)),
-        float(np.percentile(distance, 99)), batch_independence(reference, val),
-        batch_independence(twin, val), speedups(reference, twin, val), twin_file.tries)
+        **vars(agreed), method=method, scenes=len(val.target_obs),
+        fp32_bytes=fp32.stat().st_size, int8_bytes=int8.stat().st_size,
+        fp32_batch=batch_independence(reference, val), int8_batch=batch_independence(twin, val),
+        speedup=speedups(reference, twin, val), tries=twin_file.tries)

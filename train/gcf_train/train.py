@@ -27,7 +27,7 @@ from gcf_train.checkpoint import load_checkpoint, save_checkpoint
 from gcf_train.config import RunConfig, TrainConfig, with_updates
 from gcf_train.data.sources import load_split
 from gcf_train.inference import predict_normalized
-from gcf_train.losses.distill import DistillationLoss, load_teacher
+from gcf_train.losses.distill import DistillationLoss, distiller_for
 from gcf_train.losses.objective import GcfObjective
 from gcf_train.losses.soft_label import mode_distances
 from gcf_train.metrics.min_ade import MinADE
@@ -35,7 +35,6 @@ from gcf_train.metrics.min_fde import MinFDE
 from gcf_train.model import GContextFormer
 from gcf_train.modes import fit_motion_modes, mode_bank_futures
 from gcf_train.schedule import learning_rate
-from gcf_train.shipped import resolve_checkpoint
 
 
 def load_splits(config: RunConfig, world: dist.World) -> tuple[Scenes, Scenes]:
@@ -318,15 +317,13 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
             print("warning: train.precision=bf16 on a device without native bf16 (no "
                   f"{' or '.join(dist.NATIVE_BF16_FLAGS)}): autocast is emulated and slower "
                   "than fp32", flush=True)
-    teacher = (load_teacher(config, resolve_checkpoint(config.distill.teacher), device)
-               if config.distill.teacher else None)
-    state = _start(config, out_dir, resume, init, train_scenes, world, device, teacher)
+    distiller = distiller_for(config, device)
+    state = _start(config, out_dir, resume, init, train_scenes, world, device,
+                   None if distiller is None else distiller.teacher)
     if init is not None and state.start_epoch == 0:  # a resumed warm start has its score
         _score_pretrained(state, val_scenes, config, init, out_dir, world)
     model = dist.wrap(world, state.core, device)
     objective = GcfObjective(config.loss)
-    distiller = (None if teacher is None
-                 else DistillationLoss(teacher, config.distill, config.loss.smooth_l1_beta))
     n_train, epochs = len(train_scenes), config.train.epochs
     sampler = dist.EpochSampler(n_train, config.train.batch_size, config.train.seed, world)
     patience = patience_epochs(config.train, len(sampler))

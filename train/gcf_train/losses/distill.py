@@ -59,3 +59,14 @@ def load_teacher(config: RunConfig, path: Path, device: torch.device) -> GContex
             raise GcfError(f"distill.teacher has {key}={theirs!r}, this run {ours!r}: a teacher "
                            "must predict the same horizon over the same modes", path=str(path))
     return source.model.to(device)
+
+
+def distiller_for(config: RunConfig, device: torch.device) -> DistillationLoss | None:
+    """The teacher's terms of a run whose ``distill.teacher`` is set (a checkpoint, or a shipped
+    model's name), on ``device``; None for a run that does not distil."""
+    if not config.distill.teacher:
+        return None
+    from gcf_train.shipped import resolve_checkpoint
+
+    teacher = load_teacher(config, resolve_checkpoint(config.distill.teacher), device)
+    return DistillationLoss(teacher, config.distill, config.loss.smooth_l1_beta)
