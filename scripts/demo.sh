@@ -5,6 +5,8 @@
 set -euo pipefail
 out=${1:-runs/demo}
 mkdir -p "$out"
+# Each step is echoed with the time it starts, so that the log shows where the minutes go.
+PS4='+ [$(date +%T)] '
 set -x
 # The demo's budget: 6 epochs of the shipped highway model's preset (its cosine decay spans
 # them), so that the whole demo stays under 10 minutes on 2 cores; passes of 64 scenes keep the
@@ -15,3 +17,4 @@ gcf export --ckpt "$out/best.pt" --out "$out/model.onnx" --quantize int8
 gcf data synth --scenario mixed --seed 999 --duration 60 --out "$out/tracks.csv"
 gcf-rt predict "$out/tracks.csv" --model "$out/model.onnx" --out "$out/predictions.csv" \
     --plot "$out/predictions.png"
+: demo finished

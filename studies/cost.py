@@ -14,6 +14,7 @@ against validation minFDE) into ``studies/README.md``.
 
     python -m studies.cost --workers 1        # train what is missing (resumable)
     python -m studies.cost --time             # time every trained point (nothing else running)
+    python -m studies.cost --time --only P..  # time these points beside today's models
     python -m studies.cost --summary
 """
 from __future__ import annotations
@@ -103,6 +104,8 @@ def record_path(name: str) -> Path:
 
 
 def train_point(p: Point, threads: int) -> str:
+    if record_path(p.name).is_file():  # another queue finished it while this one waited
+        return f"skip {p.name}: its record is already here"
     try:
         record = accuracy_plan.run(p, threads, RUNS, test=False)
     except Exception as err:  # noqa: BLE001 - keep going; a rerun resumes it
@@ -167,12 +170,16 @@ def time_point(ckpt: Checkpoint, work: Path) -> dict:
             "cpp_ms_per_agent": cpp}
 
 
-def time_all() -> Path:
-    """Time, in one run, today's models and every trained point whose checkpoint is here (a
-    point trained on another machine keeps the timing of the run it was in); one record."""
+def time_all(only: list[str] | None = None) -> Path:
+    """Time, in one run, today's models and every trained point whose checkpoint is here, or
+    only the ``only`` points and today's models of their data sets (a point not timed keeps
+    the timing of the run it was in); one record."""
     cores = pin_to_two_cores()
     timed = {}
+    wanted = None if not only else set(only) | {reference_name(n.split("-")[0]) for n in only}
     for name in trained():
+        if wanted is not None and name not in wanted:
+            continue
         path = checkpoint_of(name)
         if not path.is_file():
             print(f"{name:28s} no checkpoint here ({path.relative_to(ROOT)}): keeps its timing",
@@ -185,10 +192,22 @@ def time_all() -> Path:
               f"{row['train_samples_per_s']:6.0f} samples/s  C++ "
               + "  ".join(f"{k} {v:.3f}" for k, v in row["cpp_ms_per_agent"].items()),
               flush=True)
-    day = dt.date.today().isoformat()
-    return runner.write_record(RECORDS / f"timing-{day}.json", {
-        "date": day, "machine": machine_info(cores), "command": "python -m studies.cost --time",
-        "step_batch": form_cost.BATCH, "points": timed})
+    now = dt.datetime.now()
+    command = "python -m studies.cost --time" + (f" --only {' '.join(only)}" if only else "")
+    return runner.write_record(timing_path(now), {
+        "date": now.date().isoformat(), "run": run_name(now), "machine": machine_info(cores),
+        "command": command, "step_batch": form_cost.BATCH, "points": timed})
+
+
+def run_name(now: dt.datetime) -> str:
+    return now.strftime("%Y-%m-%dT%H%M")
+
+
+def timing_path(now: dt.datetime) -> Path:
+    """``timing-<day>.json``, or for a day's later run ``timing-<day>T<HHMM>.json``, which
+    sorts after it (`timings`: a later run wins)."""
+    path = RECORDS / f"timing-{now.date().isoformat()}.json"
+    return RECORDS / f"timing-{run_name(now)}.json" if path.is_file() else path
 
 
 class Timed(NamedTuple):
@@ -205,7 +224,7 @@ def timings() -> dict[str, Timed]:
         run = json.loads(path.read_text())
         for name, cost in run["points"].items():
             reference = run["points"].get(reference_name(name.split("-")[0]))
-            latest[name] = Timed(run["date"], cost, reference)
+            latest[name] = Timed(run.get("run", run["date"]), cost, reference)
     return latest
 
 
@@ -340,12 +359,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--time", action="store_true", help="time every trained point")
     parser.add_argument("--summary", action="store_true", help="only write the tables")
-    parser.add_argument("--only", nargs="*", help="point names to train (default: all)")
+    parser.add_argument("--only", nargs="*",
+                        help="point names to train or time (default: all)")
     parser.add_argument("--workers", type=int, default=1, help="points trained at a time")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
     args = parser.parse_args()
     if args.time:
-        print(time_all().relative_to(ROOT))
+        print(time_all(args.only).relative_to(ROOT))
     elif not args.summary:
         todo = [p for p in POINTS if not record_path(p.name).is_file()
                 and (not args.only or p.name in args.only)]
