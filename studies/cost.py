@@ -59,13 +59,23 @@ class Point(NamedTuple):
         return f"{self.data}-{self.variant}-{self.tag}"
 
 
-def point(data: str, tag: str, variant: str = "gcf", teacher: str = "", **switches: object
-          ) -> Point:
-    """A point: the preset with ``model.<key>=<value>`` for each switch, distilled from
-    ``teacher`` (a shipped model's name) if one is given."""
-    values = {k: f'"{v}"' if isinstance(v, str) else v for k, v in switches.items()}
+def point(data: str, tag: str, variant: str = "gcf", teacher: str = "",
+          recipe: dict[str, object] | None = None, **switches: object) -> Point:
+    """A point: the preset with ``model.<key>=<value>`` for each switch and
+    ``train.<key>=<value>`` for each ``recipe`` entry, distilled from ``teacher`` (a shipped
+    model's name) if one is given."""
+    def sets(section: str, values: dict[str, object]) -> list[str]:
+        return [f'{section}.{k}="{v}"' if isinstance(v, str) else f"{section}.{k}={v}"
+                for k, v in values.items()]
     taught = [f'distill.teacher="{teacher}"'] if teacher else []
-    return Point(data, variant, tag, [f"model.{k}={v}" for k, v in values.items()] + taught)
+    return Point(data, variant, tag, sets("model", switches) + sets("train", recipe or {})
+                 + taught)
+
+
+# TUTR's own zara1 configuration beyond its width (d = 64): its mode bank's smoothing, a
+# constant learning rate of 3e-4, batches of 128. TUTR's code on our zara1 split reaches test
+# minFDE 0.366, 5.7 % ahead of our Base (studies/README.md, "Verdict").
+TUTR_RECIPE = {"mode_smoothing": 7, "lr": 3e-4, "lr_schedule": "constant", "batch_size": 128}
 
 
 # Most telling first: width alone, then the MAE form, K and pre-selection at that width, then
@@ -88,6 +98,7 @@ POINTS = [
     point("zara1", "d64", d_model=64),
     point("zara1", "d64-m30", d_model=64, preselect=30),
     point("zara1", "d64-m30", "base", d_model=64, preselect=30),
+    point("zara1", "d64-tutr-recipe", "base", d_model=64, recipe=TUTR_RECIPE),
     point("univ", "d64", d_model=64),
     point("univ", "d64-m30", d_model=64, preselect=30),
 ]
