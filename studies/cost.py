@@ -9,7 +9,7 @@ per point in ``studies/results/cost/<point>.json``, so the study resumes point b
 Timing is a separate step, run on quiet cores with nothing training (``--time``): for every
 point, in one run, FLOPs per agent, training samples/s (a full step at the preset's batch, one
 thread) and the C++ end to end (`gcf_bench`, as `make test-cpp` builds it) per agent at batch 1
-and 64 on 1 and 2 threads. ``--summary`` writes the tables and the Pareto plots (C++ ms per agent
+and 64 on 1 and 2 threads, the median of rounds that each time every model in turn. ``--summary`` writes the tables and the Pareto plots (C++ ms per agent
 against validation minFDE) into ``studies/README.md``.
 
     python -m studies.cost --workers 1        # train what is missing (resumable)
@@ -45,6 +45,7 @@ RECORDS = runner.RESULTS / "cost"
 REFERENCE = "today"  # the point name of each data set's current model
 # What is timed, per agent: the C++ end to end at these batches and thread counts.
 BATCHES, THREADS = (1, 64), (1, 2)
+ROUNDS = 5  # timing rounds, each over every model in turn (`time_all`)
 BLOCK = ("cost-report", "python -m studies.cost --summary")
 
 
@@ -158,8 +159,8 @@ def checkpoint_of(name: str) -> Path:
     return run
 
 
-def time_point(ckpt: Checkpoint, work: Path) -> dict:
-    """FLOPs per agent, training samples/s and C++ end-to-end ms per agent of one checkpoint."""
+def point_cost(ckpt: Checkpoint, onnx: Path) -> dict:
+    """FLOPs per agent and training samples/s of one checkpoint; its fused export at ``onnx``."""
     model = ckpt.model.eval()
     torch.manual_seed(0)
     flops = flops_per_scene(model, example_inputs(model, 64), ckpt.config.model.top_k)
@@ -168,8 +169,12 @@ def time_point(ckpt: Checkpoint, work: Path) -> dict:
     step = form_cost.step_samples_per_s(ckpt.model.train(), GcfObjective(ckpt.config.loss), False, 4,
                                         distiller_for(ckpt.config, torch.device("cpu")))
     metadata = metadata_for(ckpt, ckpt.config.model.top_k, ckpt.spec.n_max, with_attention=False)
-    onnx = work / "model.onnx"
     write_exports(ckpt.model.eval(), metadata, onnx, DEFAULT_OPSET)
+    return {"mflops_per_agent": flops / 1e6, "train_samples_per_s": step}
+
+
+def cpp_round(onnx: Path) -> dict[str, float]:
+    """C++ end-to-end ms per agent of one export at each batch and thread count."""
     cpp = {}
     for threads in THREADS:
         for batch in BATCHES:
@@ -177,28 +182,40 @@ def time_point(ckpt: Checkpoint, work: Path) -> dict:
             if timed is None:
                 raise SystemExit("cpp/build/tools/gcf_bench is missing: run `make test-cpp`")
             cpp[f"b{batch}_t{threads}"] = timed["predict"]["p50_ms"] / batch
-    return {"mflops_per_agent": flops / 1e6, "train_samples_per_s": step,
-            "cpp_ms_per_agent": cpp}
+    return cpp
 
 
-def time_all(only: list[str] | None = None) -> Path:
+def time_all(only: list[str] | None = None, rounds: int = ROUNDS) -> Path:
     """Time, in one run, today's models and every trained point whose checkpoint is here, or
     only the ``only`` points and today's models of their data sets (a point not timed keeps
-    the timing of the run it was in); one record."""
+    the timing of the run it was in); one record.
+
+    The C++ figures are the median over ``rounds`` rounds, each of which times every model once
+    in turn: on a shared virtual machine the host's load changes within minutes, and a model
+    timed minutes after another would carry that change into their ratio.
+    """
     cores = pin_to_two_cores()
-    timed = {}
     wanted = None if not only else set(only) | {reference_name(n.split("-")[0]) for n in only}
-    for name in trained():
-        if wanted is not None and name not in wanted:
-            continue
-        path = checkpoint_of(name)
-        if not path.is_file():
-            print(f"{name:28s} no checkpoint here ({path.relative_to(ROOT)}): keeps its timing",
-                  flush=True)
-            continue
-        with tempfile.TemporaryDirectory() as tmp:
-            timed[name] = time_point(load_checkpoint(path), Path(tmp))
-        row = timed[name]
+    timed, exports = {}, {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in trained():
+            if wanted is not None and name not in wanted:
+                continue
+            path = checkpoint_of(name)
+            if not path.is_file():
+                print(f"{name:28s} no checkpoint here ({path.relative_to(ROOT)}): keeps its "
+                      "timing", flush=True)
+                continue
+            exports[name] = Path(tmp) / f"{name}.onnx"
+            timed[name] = point_cost(load_checkpoint(path), exports[name])
+        per_round = {name: [] for name in exports}
+        for _ in range(rounds):
+            for name, onnx in exports.items():
+                per_round[name].append(cpp_round(onnx))
+    for name, row in timed.items():
+        row["cpp_ms_per_agent"] = {key: float(np.median([r[key] for r in per_round[name]]))
+                                   for key in per_round[name][0]}
+        row["cpp_rounds"] = per_round[name]
         print(f"{name:28s} {row['mflops_per_agent']:6.1f} MFLOP  "
               f"{row['train_samples_per_s']:6.0f} samples/s  C++ "
               + "  ".join(f"{k} {v:.3f}" for k, v in row["cpp_ms_per_agent"].items()),
@@ -207,7 +224,7 @@ def time_all(only: list[str] | None = None) -> Path:
     command = "python -m studies.cost --time" + (f" --only {' '.join(only)}" if only else "")
     return runner.write_record(timing_path(now), {
         "date": now.date().isoformat(), "run": run_name(now), "machine": machine_info(cores),
-        "command": command, "step_batch": form_cost.BATCH, "points": timed})
+        "command": command, "step_batch": form_cost.BATCH, "rounds": rounds, "points": timed})
 
 
 def run_name(now: dt.datetime) -> str:
@@ -342,8 +359,10 @@ def plot_pareto(data_rows: list[Row], data: str, chosen: str | None, out: Path) 
 
 
 # The point each data set's shipped model takes, chosen on the front (studies/README.md, "Cost
-# and accuracy"): the cheapest point within 2 % of today's validation minFDE.
-CHOSEN: dict[str, str] = {"synth": "synth-gcf-d64-dot-k100"}
+# and accuracy"): the cheapest point within 2 % of today's validation minFDE. On the ETH/UCY
+# scenes, the switches of the shipped `pedestrian` model (d = 64), which trains on all of them.
+CHOSEN: dict[str, str] = {"synth": "synth-gcf-d64-dot-k100", "zara1": "zara1-gcf-d64",
+                          "univ": "univ-gcf-d64"}
 
 
 def summarize() -> str:
@@ -370,13 +389,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--time", action="store_true", help="time every trained point")
     parser.add_argument("--summary", action="store_true", help="only write the tables")
+    parser.add_argument("--rounds", type=int, default=ROUNDS,
+                        help="timing rounds over every model (median)")
     parser.add_argument("--only", nargs="*",
                         help="point names to train or time (default: all)")
     parser.add_argument("--workers", type=int, default=1, help="points trained at a time")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
     args = parser.parse_args()
     if args.time:
-        print(time_all(args.only).relative_to(ROOT))
+        print(time_all(args.only, args.rounds).relative_to(ROOT))
     elif not args.summary:
         todo = [p for p in POINTS if not record_path(p.name).is_file()
                 and (not args.only or p.name in args.only)]
