@@ -9,8 +9,9 @@ per point in ``studies/results/cost/<point>.json``, so the study resumes point b
 Timing is a separate step, run on quiet cores with nothing training (``--time``): for every
 point, in one run, FLOPs per agent, training samples/s (a full step at the preset's batch, one
 thread) and the C++ end to end (`gcf_bench`, as `make test-cpp` builds it) per agent at batch 1
-and 64 on 1 and 2 threads, the median of rounds that each time every model in turn. ``--summary`` writes the tables and the Pareto plots (C++ ms per agent
-against validation minFDE) into ``studies/README.md``.
+and 64 on 1 and 2 threads, the median of rounds that each time every model in turn.
+``--summary`` writes the tables and the Pareto plots (C++ ms per agent against validation
+minFDE) into ``studies/README.md``.
 
     python -m studies.cost --workers 1        # train what is missing (resumable)
     python -m studies.cost --time             # time every trained point (nothing else running)
@@ -106,6 +107,11 @@ POINTS = [
 DATA = ("synth", "zara1", "univ")
 
 
+def data_of(name: str) -> str:
+    """The data set of a point, from its name (`Point.name`: ``<data>-<variant>-<tag>``)."""
+    return name.split("-")[0]
+
+
 def reference_name(data: str) -> str:
     """The point name of a data set's current model."""
     return f"{data}-gcf-{REFERENCE}"
@@ -144,7 +150,7 @@ def checkpoint_of(name: str) -> Path:
     """The selected checkpoint of a point: today's is the shipped or the zoo's; a chosen point
     whose run is not here is the shipped model it became, where that checkpoint's validation
     minFDE is the point's record's."""
-    data = name.split("-")[0]
+    data = data_of(name)
     if name.endswith(f"-{REFERENCE}"):
         if data == "synth":
             return checkpoint_path("highway-large")  # the shipped model before this study
@@ -166,8 +172,8 @@ def point_cost(ckpt: Checkpoint, onnx: Path) -> dict:
     flops = flops_per_scene(model, example_inputs(model, 64), ckpt.config.model.top_k)
     torch.set_num_threads(1)
     # a distilled point's step pays its teacher's forward pass too
-    step = form_cost.step_samples_per_s(ckpt.model.train(), GcfObjective(ckpt.config.loss), False, 4,
-                                        distiller_for(ckpt.config, torch.device("cpu")))
+    step = form_cost.step_samples_per_s(ckpt.model.train(), GcfObjective(ckpt.config.loss),
+                                        False, 4, distiller_for(ckpt.config, torch.device("cpu")))
     metadata = metadata_for(ckpt, ckpt.config.model.top_k, ckpt.spec.n_max, with_attention=False)
     write_exports(ckpt.model.eval(), metadata, onnx, DEFAULT_OPSET)
     return {"mflops_per_agent": flops / 1e6, "train_samples_per_s": step}
@@ -195,7 +201,7 @@ def time_all(only: list[str] | None = None, rounds: int = ROUNDS) -> Path:
     timed minutes after another would carry that change into their ratio.
     """
     cores = pin_to_two_cores()
-    wanted = None if not only else set(only) | {reference_name(n.split("-")[0]) for n in only}
+    wanted = None if not only else set(only) | {reference_name(data_of(n)) for n in only}
     timed, exports = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         for name in trained():
@@ -251,7 +257,7 @@ def timings() -> dict[str, Timed]:
     for path in sorted(RECORDS.glob("timing-*.json")):
         run = json.loads(path.read_text())
         for name, cost in run["points"].items():
-            reference = run["points"].get(reference_name(name.split("-")[0]))
+            reference = run["points"].get(reference_name(data_of(name)))
             latest[name] = Timed(run.get("run", run["date"]), cost, reference)
     return latest
 
@@ -280,7 +286,7 @@ class Row(NamedTuple):
 
 
 def rows(records: dict[str, dict], timed: dict[str, Timed]) -> list[Row]:
-    return [Row(name, name.split("-")[0], record["epochs"], best_validation(record),
+    return [Row(name, data_of(name), record["epochs"], best_validation(record),
                 timed.get(name)) for name, record in records.items()]
 
 
