@@ -13,7 +13,6 @@ ratio well below 1 means the loss pulls it neither way.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ from gcf_train.losses.soft_label import mode_distances
 from gcf_train.modules.hid import HierarchicalInteractionLayer
 from gcf_train.modules.mae import MotionAwareEncoderLayer
 from gcf_train.train import batch_tensors
+from studies import runner
 
 SCENES = 512
 GRADIENT_BATCHES, GRADIENT_BATCH = 12, 128
@@ -116,11 +116,7 @@ def main() -> None:
     parser.add_argument("checkpoints", nargs="+", type=Path)
     parser.add_argument("--json", type=Path, help="Write the rows here.")
     args = parser.parse_args()
-    rows = [{**diagnose(path), **lambda_gradients(path)} for path in args.checkpoints]
-    for row in rows:
-        print(json.dumps(row))
-    if args.json:
-        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+    runner.print_rows([{**diagnose(path), **lambda_gradients(path)} for path in args.checkpoints], args.json)
 
 
 if __name__ == "__main__":

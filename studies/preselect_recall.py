@@ -12,7 +12,6 @@ pre-selection costs is then not a dropped mode but what the encoder makes of few
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,7 @@ from gcf_train.inference import INFERENCE_BATCH
 from gcf_train.losses.soft_label import mode_distances
 from gcf_train.model import GContextFormer
 from gcf_train.shipped import resolve_checkpoint
+from studies import runner
 
 SCENES = 4096
 CUTS = (20, 30, 40, 50)
@@ -73,11 +73,7 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=SCENES)
     parser.add_argument("--json", type=Path, help="Write the rows here.")
     args = parser.parse_args()
-    rows = [recall(name, args.scenes) for name in args.checkpoints]
-    for row in rows:
-        print(json.dumps(row))
-    if args.json:
-        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+    runner.print_rows([recall(name, args.scenes) for name in args.checkpoints], args.json)
 
 
 if __name__ == "__main__":

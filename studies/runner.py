@@ -34,6 +34,14 @@ def write_record(path: Path, record: object) -> Path:
     return path
 
 
+def print_rows(rows: list[dict], json_path: Path | None) -> None:
+    """A diagnostic's rows, one JSON line each, and written whole to ``json_path`` if given."""
+    for row in rows:
+        print(json.dumps(row))
+    if json_path is not None:
+        write_record(json_path, rows)
+
+
 def run_logged(commands: Iterable[list[str]], log_path: Path) -> float:
     """Run each command in turn from ROOT, all appending to one log (parallel runs must not
     interleave); raises CalledProcessError on the first failure. Returns the wall seconds."""
