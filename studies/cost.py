@@ -80,6 +80,11 @@ def point(data: str, tag: str, variant: str = "gcf", teacher: str = "",
 TUTR_RECIPE = {"mode_smoothing": 7, "lr": 3e-4, "lr_schedule": "constant", "batch_size": 128}
 
 
+# A d = 64 step costs about half of today's, so in today's training time it can train twice the
+# epochs (with a patience that spans as many of its longer cosine's steps).
+LONGER_BUDGET = {"epochs": 60, "patience": 10}
+
+
 # Most telling first: width alone, then the MAE form, K and pre-selection at that width, then
 # depth and Base at the same cost, then distillation from today's model (-kd). ETH/UCY scenes
 # keep their preset's K (zara1 70, univ 50).
@@ -97,6 +102,8 @@ POINTS = [
     point("synth", "d64-k100", "base", d_model=64),
     point("synth", "d64-k100-m30", "base", d_model=64, preselect=30),
     point("synth", "d96-dot-k100-m30", d_model=96, preselect=30),
+    point("synth", "d64-dot-k100-60ep", d_model=64, recipe=LONGER_BUDGET),
+    point("synth", "d64-dot-k100-m40-60ep", d_model=64, preselect=40, recipe=LONGER_BUDGET),
     point("zara1", "d64", d_model=64),
     point("zara1", "d64-m30", d_model=64, preselect=30),
     point("zara1", "d64-m30", "base", d_model=64, preselect=30),

@@ -61,7 +61,7 @@ def recall(checkpoint: str, scenes: int = SCENES) -> dict:
     row = {"checkpoint": checkpoint, "scenes": len(rank), "k_modes": config.k_modes,
            "preselect": config.preselect, "top_k": config.top_k,
            **{f"top{m}": float((rank < m).mean())
-              for m in sorted({config.top_k, *CUTS}) if m <= config.k_modes}}
+              for m in sorted({config.top_k, *CUTS}) if m <= (config.preselect or config.k_modes)}}
     if kept is not None:
         row["kept"] = float(kept.mean())
     return row
