@@ -30,10 +30,9 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from bench.timing import ROOT, flops_per_scene, machine_info, pin_to_two_cores, run_cpp
-from gcf_export.export import metadata_for, write_exports
+from bench.side_by_side import BATCHES, ROUNDS, export_fp32, interleaved
+from bench.timing import ROOT, THREADS, flops_per_scene, machine_info, pin_to_two_cores
 from gcf_export.graph import example_inputs
-from gcf_export.writer import DEFAULT_OPSET
 from gcf_train.checkpoint import Checkpoint, load_checkpoint
 from gcf_train.losses.distill import distiller_for
 from gcf_train.losses.objective import GcfObjective
@@ -44,9 +43,6 @@ from studies import form_cost
 RUNS = Path("runs") / "cost"  # relative to ROOT
 RECORDS = runner.RESULTS / "cost"
 REFERENCE = "today"  # the point name of each data set's current model
-# What is timed, per agent: the C++ end to end at these batches and thread counts.
-BATCHES, THREADS = (1, 64), (1, 2)
-ROUNDS = 5  # timing rounds, each over every model in turn (`time_all`)
 BLOCK = ("cost-report", "python -m studies.cost --summary")
 
 
@@ -181,31 +177,15 @@ def point_cost(ckpt: Checkpoint, onnx: Path) -> dict:
     # a distilled point's step pays its teacher's forward pass too
     step = form_cost.step_samples_per_s(ckpt.model.train(), GcfObjective(ckpt.config.loss),
                                         False, 4, distiller_for(ckpt.config, torch.device("cpu")))
-    metadata = metadata_for(ckpt, ckpt.config.model.top_k, ckpt.spec.n_max, with_attention=False)
-    write_exports(ckpt.model.eval(), metadata, onnx, DEFAULT_OPSET)
+    export_fp32(ckpt, onnx)
     return {"mflops_per_agent": flops / 1e6, "train_samples_per_s": step}
-
-
-def cpp_round(onnx: Path) -> dict[str, float]:
-    """C++ end-to-end ms per agent of one export at each batch and thread count."""
-    cpp = {}
-    for threads in THREADS:
-        for batch in BATCHES:
-            timed = run_cpp(onnx, batch, threads)
-            if timed is None:
-                raise SystemExit("cpp/build/tools/gcf_bench is missing: run `make test-cpp`")
-            cpp[f"b{batch}_t{threads}"] = timed["predict"]["p50_ms"] / batch
-    return cpp
 
 
 def time_all(only: list[str] | None = None, rounds: int = ROUNDS) -> Path:
     """Time, in one run, today's models and every trained point whose checkpoint is here, or
     only the ``only`` points and today's models of their data sets (a point not timed keeps
-    the timing of the run it was in); one record.
-
-    The C++ figures are the median over ``rounds`` rounds, each of which times every model once
-    in turn: on a shared virtual machine the host's load changes within minutes, and a model
-    timed minutes after another would carry that change into their ratio.
+    the timing of the run it was in); one record. The C++ figures are medians over ``rounds``
+    interleaved rounds (`bench.side_by_side.interleaved`).
     """
     cores = pin_to_two_cores()
     wanted = None if not only else set(only) | {reference_name(data_of(n)) for n in only}
@@ -221,14 +201,9 @@ def time_all(only: list[str] | None = None, rounds: int = ROUNDS) -> Path:
                 continue
             exports[name] = Path(tmp) / f"{name}.onnx"
             timed[name] = point_cost(load_checkpoint(path), exports[name])
-        per_round = {name: [] for name in exports}
-        for _ in range(rounds):
-            for name, onnx in exports.items():
-                per_round[name].append(cpp_round(onnx))
+        cpp = interleaved(exports, rounds)
     for name, row in timed.items():
-        row["cpp_ms_per_agent"] = {key: float(np.median([r[key] for r in per_round[name]]))
-                                   for key in per_round[name][0]}
-        row["cpp_rounds"] = per_round[name]
+        row.update(cpp[name])
         print(f"{name:28s} {row['mflops_per_agent']:6.1f} MFLOP  "
               f"{row['train_samples_per_s']:6.0f} samples/s  C++ "
               + "  ".join(f"{k} {v:.3f}" for k, v in row["cpp_ms_per_agent"].items()),
