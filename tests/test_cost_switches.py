@@ -37,7 +37,8 @@ SWITCHES = {"d_model": ["model.d_model=24", "model.heads=2"],
             "preselect_base": ["model.preselect=10", "model.encoder=\"standard\""]}
 
 
-def exported(tmp_path: Path, overrides: list[str]) -> tuple[GContextFormer, Path]:
+def exported(tmp_path: Path, overrides: list[str], with_attention: bool = False
+             ) -> tuple[GContextFormer, Path]:
     base = ["model.d_model=32", "model.k_modes=16", "model.top_k=6", "model.dropout=0.0"]
     config = load_config(None, base + overrides)
     torch.manual_seed(0)
@@ -46,7 +47,7 @@ def exported(tmp_path: Path, overrides: list[str]) -> tuple[GContextFormer, Path
     metadata = ModelMetadata.for_spec(
         SPEC, k_modes=config.model.k_modes, top_k=config.model.top_k,
         variant=config.model.variant, data="switch-test", agent_type="vehicle", license="MIT",
-        package_version="test", checkpoint_sha256="untrained")
+        package_version="test", checkpoint_sha256="untrained", with_attention=with_attention)
     path = tmp_path / "model.onnx"
     write_exports(model, metadata, path, DEFAULT_OPSET)
     return model, path
@@ -85,3 +86,20 @@ def test_a_preselecting_export_runs_in_the_cpp_runtime_as_in_python(tmp_path):
     numbers = [(float(a), float(b)) for w, g in zip(want[1:], got[1:])
                for a, b in zip(w[1:], g[1:])]
     assert max(abs(a - b) for a, b in numbers) < 1e-3
+
+
+def test_a_preselecting_attention_export_explains_over_all_modes(tmp_path):
+    """`gcf-rt explain` reads encoder maps by mode id over all K; with pre-selection the maps
+    hold the M kept modes' weights there and zero for the rest."""
+    model, path = exported(tmp_path, SWITCHES["preselect"], with_attention=True)
+    k, kept = model.config.k_modes, model.kept_modes
+    history = np.cumsum(np.random.default_rng(0).normal(0.5, 0.2, (5, SPEC.t_obs, 2)), axis=1)
+    explainer = Predictor(path, threads=1)
+    explanation = explainer.explain(explainer.scenes_from_arrays(history))
+    for layer in explanation.encoder:
+        assert layer.alpha.shape == (5, model.config.heads, k)
+        assert layer.context_attention.shape == (5, model.config.heads, k, k)
+        seen = (layer.alpha != 0).any(axis=1)  # [B, K]: the modes the encoder saw
+        assert (seen.sum(axis=1) == kept).all()
+        assert set(explanation.prediction.mode_indices.ravel()) <= set(np.flatnonzero(seen.any(0)))
+        np.testing.assert_allclose(layer.alpha.sum(-1), 1.0, atol=1e-5)

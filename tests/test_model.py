@@ -4,6 +4,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from gcf_rt.contract import ENCODER, attention_map_key
 from gcf_rt.spec import SceneSpec
 from gcf_train.config import VARIANTS, ModelConfig
 from gcf_train.layers.additive import additive_scores, pairwise_additive_scores
@@ -192,7 +193,8 @@ def test_each_switch_changes_the_computation():
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
 def test_preselection_runs_the_encoder_on_the_best_m_modes_only(variant):
     """``model.preselect = M``: the cheap scorer's top M are encoded, the outputs are among them
-    and ranked by the refined score; the encoder's maps are M wide."""
+    and ranked by the refined score; the encoder's maps, M wide inside, come out over all K by
+    mode id (as `gcf_rt.explain` reads them), zero for the modes left out."""
     model = make_model(variant, preselect=7)
     obs, nbr, mask = inputs()
     with torch.no_grad():
@@ -203,8 +205,18 @@ def test_preselection_runs_the_encoder_on_the_best_m_modes_only(variant):
     assert trajectories.shape == (B, 5, SPEC.t_pred, 2)
     assert all(set(index[b].tolist()) <= set(best_m[b].tolist()) for b in range(B))
     assert bool((probabilities[:, :-1] >= probabilities[:, 1:]).all())
-    encoder_maps = [m for name, m in maps.items() if name.startswith("encoder")]
-    assert encoder_maps and all(m.shape[2] == 7 for m in encoder_maps)
+    with torch.no_grad():
+        _, _, kept, inner = model.encode(obs)
+    inner = {attention_map_key(ENCODER, i, name): m
+             for i, layer in enumerate(inner) for name, m in layer.items()}
+    assert inner and {n for n in maps if n.startswith(ENCODER)} == set(inner)
+    for name, m in inner.items():
+        assert m.shape[2] == 7 and maps[name].shape[2:] == (K,) * (m.dim() - 2)
+        for b in range(B):
+            ids = kept[b]
+            placed = maps[name][b][:, ids] if m.dim() == 3 else maps[name][b][:, ids][:, :, ids]
+            torch.testing.assert_close(placed, m[b], rtol=0, atol=0)
+            assert float(maps[name][b].sum()) == pytest.approx(float(m[b].sum()), rel=1e-6)
 
 
 def test_preselection_always_keeps_the_mode_training_decodes_and_trains_the_scorer():

@@ -89,12 +89,14 @@ KEEP_FP32 = re.compile(r"/(mode_embedding|neighbor_embedding|classifier|regresso
 # MAX_MINFDE_LOSS. On the d = 64 highway model no single layer group lifts `KEEP_FP32`'s 89 % to
 # 95 % (best: the first encoder layer's global attention, 91 %), while the whole encoder, the mode
 # selection, kept in fp32 gives 100 % at -0.1 % minFDE (`python -m studies.int8_layers highway`).
+# With pre-selection the cheap scorer picks the modes the encoder sees, so it belongs to that level
+# (highway with M = 40: 94.4 % with the scorer in int8).
 def keeping_also(pattern: str) -> re.Pattern:
     """`KEEP_FP32` and the layers ``pattern`` finds."""
     return re.compile(f"{KEEP_FP32.pattern}|{pattern}")
 
 
-KEEP_LEVELS = {"analysis": KEEP_FP32, "encoder": keeping_also(r"/encoder\.\d+/")}
+KEEP_LEVELS = {"analysis": KEEP_FP32, "encoder": keeping_also(r"/(encoder\.\d+|prescorer)/")}
 AGREEMENT_TARGET = 0.95
 MAX_MINFDE_LOSS = 0.005
 

@@ -131,11 +131,14 @@ class GContextFormer(nn.Module):
 
         Returns trajectories [B, k, T_pred, 2] sorted by probability, probabilities [B, k]
         (softmax over the kept eq. (20) scores divided by ``temperature``), mode indices [B, k],
-        and the attention maps.
+        and the attention maps (encoder maps over all K modes by mode id, as without
+        pre-selection; a mode the encoder did not see weighs zero).
         """
         features, scores, kept, encoder_maps = self.encode(target_obs)
         if kept is not None:
             scores = torch.gather(scores, 1, kept)
+            encoder_maps = [{name: _over_all_modes(m, kept, self.modes.shape[0])
+                             for name, m in layer.items()} for layer in encoder_maps]
         top_scores, position = torch.topk(scores, top_k, dim=-1)
         index = position if kept is None else torch.gather(kept, 1, position)
         trajectories, decoder_maps = self.decode(_take(features, position), index, neighbor_obs,
@@ -156,3 +159,15 @@ class GContextFormer(nn.Module):
 def _take(tokens: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
     """The tokens [B, K, d] at ``index`` [B, M]: [B, M, d]."""
     return torch.gather(tokens, 1, index.unsqueeze(-1).expand(-1, -1, tokens.shape[-1]))
+
+
+def _over_all_modes(weights: torch.Tensor, kept: torch.Tensor, k: int) -> torch.Tensor:
+    """Encoder weights over the kept modes, [B, h, M] or [B, h, M, M], placed at their mode ids
+    among all ``k``: [B, h, K] or [B, h, K, K], zero for the modes left out."""
+    b, h, m = weights.shape[:3]
+    columns = kept.reshape(b, 1, *([1] * (weights.dim() - 3)), m).expand(*weights.shape)
+    spread = weights.new_zeros(*weights.shape[:-1], k).scatter(-1, columns, weights)
+    if weights.dim() == 3:
+        return spread
+    rows = kept.reshape(b, 1, m, 1).expand(b, h, m, k)
+    return spread.new_zeros(b, h, k, k).scatter(2, rows, spread)
