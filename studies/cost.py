@@ -100,6 +100,7 @@ POINTS = [
     point("synth", "d96-dot-k100-m30", d_model=96, preselect=30),
     point("synth", "d64-dot-k100-60ep", d_model=64, recipe=LONGER_BUDGET),
     point("synth", "d64-dot-k100-m40-60ep", d_model=64, preselect=40, recipe=LONGER_BUDGET),
+    point("synth", "d64-dot-k100-m30-60ep", d_model=64, preselect=30, recipe=LONGER_BUDGET),
     point("synth", "d128-dot-k100-60ep", recipe=LONGER_BUDGET),  # today's model, as long
     point("zara1", "d64", d_model=64),
     point("zara1", "d64-m30", d_model=64, preselect=30),
@@ -350,7 +351,7 @@ def plot_pareto(data_rows: list[Row], data: str, chosen: str | None, out: Path) 
 # The point each data set's shipped model takes, chosen on the front (studies/README.md, "Cost
 # and accuracy"): the cheapest point within 2 % of today's validation minFDE. On the ETH/UCY
 # scenes, the switches of the shipped `pedestrian` model (d = 64), which trains on all of them.
-CHOSEN: dict[str, str] = {"synth": "synth-gcf-d64-dot-k100-m40-60ep", "zara1": "zara1-gcf-d64",
+CHOSEN: dict[str, str] = {"synth": "synth-gcf-d64-dot-k100-m30-60ep", "zara1": "zara1-gcf-d64",
                           "univ": "univ-gcf-d64"}
 
 

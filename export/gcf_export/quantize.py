@@ -18,7 +18,8 @@ score head's ranking of the encoder's mode features, so near-tied modes flip on 
 errors; no decoder layer moved a top mode. The result on the d = 128 models, highway-large /
 pedestrian-large: 97 / 98 % within 0.5 m (89 / 94 % before), minFDE +0.2 / -0.04 %, about 1.2x
 fp32's speed at batch 1 and 1.3x at batch 64. Where that list misses the target, as on the
-d = 64 highway model (89 %), the twin keeps the whole encoder in fp32 (`KEEP_LEVELS`).
+d = 64 highway models (89 % without pre-selection, 93 % with it), the twin keeps the whole
+encoder, and the pre-selection scorer, in fp32 (`KEEP_LEVELS`).
 
 `compare` is the twin's part of the export's verification, as `gcf export` prints it: accuracy,
 top-mode agreement with fp32, batch independence of both files and the speed-up.
@@ -86,11 +87,12 @@ KEEP_FP32 = re.compile(r"/(mode_embedding|neighbor_embedding|classifier|regresso
                        r"|encoder\.0/value|encoder\.\d+/out)/")
 # A static twin takes the first of these exclusion levels, fewest fp32 layers first, whose top
 # mode agrees with fp32's for AGREEMENT_TARGET of the export's validation scenes at no more than
-# MAX_MINFDE_LOSS. On the d = 64 highway model no single layer group lifts `KEEP_FP32`'s 89 % to
-# 95 % (best: the first encoder layer's global attention, 91 %), while the whole encoder, the mode
-# selection, kept in fp32 gives 100 % at -0.1 % minFDE (`python -m studies.int8_layers highway`).
+# MAX_MINFDE_LOSS. On the d = 64 highway model without pre-selection no single layer group lifts
+# `KEEP_FP32`'s 89 % to 95 % (best: the first encoder layer's global attention, 91 %), while the
+# whole encoder, the mode selection, kept in fp32 gives 100 % at -0.1 % minFDE
+# (`python -m studies.int8_layers highway`).
 # With pre-selection the cheap scorer picks the modes the encoder sees, so it belongs to that level
-# (highway with M = 40: 94.4 % with the scorer in int8).
+# (highway with M = 40: 94.4 % with the scorer in int8, 100.0 % without).
 def keeping_also(pattern: str) -> re.Pattern:
     """`KEEP_FP32` and the layers ``pattern`` finds."""
     return re.compile(f"{KEEP_FP32.pattern}|{pattern}")
