@@ -268,12 +268,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short budgets per figure")
     parser.add_argument("--markdown", type=Path, help="only print bench/README.md's tables from "
-                        "this result JSON")
+                        "this result JSON (a full run's or an --edge run's)")
     parser.add_argument("--edge", action="store_true", help="only the edge budget: the C++ end "
                         "to end of every shipped model at the batches it needs (minutes)")
     args = parser.parse_args()
     if args.markdown:
-        print(markdown_tables(json.loads(args.markdown.read_text())))
+        result = json.loads(args.markdown.read_text())
+        print(markdown_tables(result) if "ratios" in result else edge_table(result))
         return
     if args.edge:
         edge_run()

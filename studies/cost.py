@@ -36,7 +36,7 @@ from gcf_export.graph import example_inputs
 from gcf_train.checkpoint import Checkpoint, load_checkpoint
 from gcf_train.losses.distill import distiller_for
 from gcf_train.losses.objective import GcfObjective
-from gcf_train.shipped import checkpoint_path
+from gcf_train.shipped import checkpoint_path, resolve_checkpoint
 from studies import accuracy_plan, accuracy_report, accuracy_results, runner
 from studies import form_cost
 
@@ -175,12 +175,33 @@ def point_cost(ckpt: Checkpoint, onnx: Path) -> dict:
     model = ckpt.model.eval()
     torch.manual_seed(0)
     flops = flops_per_scene(model, example_inputs(model, 64), ckpt.config.model.top_k)
-    torch.set_num_threads(1)
-    # a distilled point's step pays its teacher's forward pass too
-    step = form_cost.step_samples_per_s(ckpt.model.train(), GcfObjective(ckpt.config.loss),
-                                        False, 4, distiller_for(ckpt.config, torch.device("cpu")))
+    step = training_rate(ckpt)
     export_fp32(ckpt, onnx)
     return {"mflops_per_agent": flops / 1e6, "train_samples_per_s": step}
+
+
+def training_rate(ckpt: Checkpoint) -> float:
+    """Training samples/s of a checkpoint's model and recipe on one thread (a distilled run's
+    step pays its teacher's forward pass too)."""
+    torch.set_num_threads(1)
+    return form_cost.step_samples_per_s(ckpt.model.train(), GcfObjective(ckpt.config.loss),
+                                        False, 4, distiller_for(ckpt.config, torch.device("cpu")))
+
+
+def training_rates(models: list[str]) -> Path:
+    """`training_rate` of shipped models or checkpoints, in one run; one record."""
+    cores = pin_to_two_cores()
+    rates = {}
+    for name in models:
+        rates[name] = training_rate(load_checkpoint(resolve_checkpoint(name)))
+        print(f"{name:40s} {rates[name]:7.0f} training samples/s (1 thread)", flush=True)
+    when = dt.datetime.now()
+    record = {"date": when.isoformat(timespec="seconds"), "machine": machine_info(cores),
+              "command": "python -m studies.cost --training-rate " + " ".join(models),
+              "train_samples_per_s": rates}
+    out = RECORDS / f"training-rate-{when:%Y-%m-%dT%H%M}.json"
+    runner.write_record(out, record)
+    return out
 
 
 def time_all(only: list[str] | None = None, rounds: int = ROUNDS) -> Path:
@@ -385,7 +406,13 @@ def main() -> None:
                         help="point names to train or time (default: all)")
     parser.add_argument("--workers", type=int, default=1, help="points trained at a time")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
+    parser.add_argument("--training-rate", nargs="+", metavar="MODEL",
+                        help="only the training samples/s of these shipped models or "
+                        "checkpoints, in one run")
     args = parser.parse_args()
+    if args.training_rate:
+        print(training_rates(args.training_rate).relative_to(ROOT))
+        return
     if args.time:
         print(time_all(args.only, args.rounds).relative_to(ROOT))
     elif not args.summary:
