@@ -101,7 +101,8 @@ POINTS = [
     point("synth", "d64-dot-k100-60ep", d_model=64, recipe=LONGER_BUDGET),
     point("synth", "d64-dot-k100-m40-60ep", d_model=64, preselect=40, recipe=LONGER_BUDGET),
     point("synth", "d64-dot-k100-m30-60ep", d_model=64, preselect=30, recipe=LONGER_BUDGET),
-    point("synth", "d128-dot-k100-60ep", recipe=LONGER_BUDGET),  # today's model, as long
+    point("synth", "d128-dot-k100-60ep", recipe=LONGER_BUDGET),
+    point("synth", "d64-k100-m30-60ep", "base", d_model=64, preselect=30, recipe=LONGER_BUDGET),  # today's model, as long
     point("zara1", "d64", d_model=64),
     point("zara1", "d64-m30", d_model=64, preselect=30),
     point("zara1", "d64-m30", "base", d_model=64, preselect=30),
