@@ -27,8 +27,8 @@ def ghost(monkeypatch) -> RegisteredModel:
 def test_names_are_each_registered_model_and_its_int8_twin():
     assert DEFAULT_MODEL == "highway"
     assert model_names() == ("highway", "highway-int8", "pedestrian", "pedestrian-int8",
-                             "highway-large", "highway-large-int8", "pedestrian-large",
-                             "pedestrian-large-int8")
+                             "highway-base", "highway-base-int8", "highway-large",
+                             "highway-large-int8", "pedestrian-large", "pedestrian-large-int8")
     assert registered("pedestrian").path().name == "gcf_pedestrian.onnx"
     assert {twin: HIGHWAY.path(twin).name for twin in Twin} == {
         Twin.FP32: "gcf_synth.onnx", Twin.INT8: "gcf_synth.int8.onnx",

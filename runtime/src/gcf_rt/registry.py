@@ -43,9 +43,11 @@ class RegisteredModel:
 # The stems keep the names the files shipped under (gcf_synth: the synthetic-ramp highway
 # model). Everything that needs a shipped file asks this table for it.
 # The default names are sized for a vehicle CPU; the "-large" ones are the d = 128 models they
-# replaced, for users who have the compute (studies/README.md, "Cost and accuracy").
+# replaced, for users who have the compute; `highway-base` is `highway` on the Base variant, as
+# accurate at lower cost (studies/README.md, "Cost and accuracy").
 REGISTRY = (RegisteredModel("highway", "gcf_synth", "synth-edge"),
             RegisteredModel("pedestrian", "gcf_pedestrian", "pedestrian-edge"),
+            RegisteredModel("highway-base", "gcf_synth_base", "synth-edge-base"),
             RegisteredModel("highway-large", "gcf_synth_large", "synth"),
             RegisteredModel("pedestrian-large", "gcf_pedestrian_large", "pedestrian"))
 DEFAULT_MODEL = "highway"
