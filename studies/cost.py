@@ -101,8 +101,8 @@ POINTS = [
     point("synth", "d64-dot-k100-60ep", d_model=64, recipe=LONGER_BUDGET),
     point("synth", "d64-dot-k100-m40-60ep", d_model=64, preselect=40, recipe=LONGER_BUDGET),
     point("synth", "d64-dot-k100-m30-60ep", d_model=64, preselect=30, recipe=LONGER_BUDGET),
-    point("synth", "d128-dot-k100-60ep", recipe=LONGER_BUDGET),
-    point("synth", "d64-k100-m30-60ep", "base", d_model=64, preselect=30, recipe=LONGER_BUDGET),  # today's model, as long
+    point("synth", "d128-dot-k100-60ep", recipe=LONGER_BUDGET),  # today's model, as long
+    point("synth", "d64-k100-m30-60ep", "base", d_model=64, preselect=30, recipe=LONGER_BUDGET),
     point("zara1", "d64", d_model=64),
     point("zara1", "d64-m30", d_model=64, preselect=30),
     point("zara1", "d64-m30", "base", d_model=64, preselect=30),
@@ -371,8 +371,10 @@ def plot_pareto(data_rows: list[Row], data: str, chosen: str | None, out: Path) 
 
 
 # The point each data set's shipped model takes, chosen on the front (studies/README.md, "Cost
-# and accuracy"): the cheapest point within 2 % of today's validation minFDE. On the ETH/UCY
-# scenes, the switches of the shipped `pedestrian` model (d = 64), which trains on all of them.
+# and accuracy"). On the ramp, the `highway` model: the cheapest GCF point within 1 % of today's
+# validation minFDE whose cost is clear of the goal's 0.20x (M = 40 was on its edge). On the
+# ETH/UCY scenes, d = 64, the switches of the `pedestrian` model before its 80-epoch remake, whose
+# own switches (M = 30, one encoder layer) have no point there.
 CHOSEN: dict[str, str] = {"synth": "synth-gcf-d64-dot-k100-m30-60ep", "zara1": "zara1-gcf-d64",
                           "univ": "univ-gcf-d64"}
 

@@ -116,7 +116,8 @@ def main() -> None:
     parser.add_argument("checkpoints", nargs="+", type=Path)
     parser.add_argument("--json", type=Path, help="Write the rows here.")
     args = parser.parse_args()
-    runner.print_rows([{**diagnose(path), **lambda_gradients(path)} for path in args.checkpoints], args.json)
+    runner.print_rows([{**diagnose(path), **lambda_gradients(path)} for path in args.checkpoints],
+                      args.json)
 
 
 if __name__ == "__main__":
