@@ -7,10 +7,10 @@ STAMP := $(VENV)/.installed
 
 .PHONY: install demo test test-python test-cpp bench accuracy model model-pedestrian
 
-$(STAMP): pyproject.toml runtime/pyproject.toml
+$(STAMP): pyproject.toml runtime/pyproject.toml runtime/research/pyproject.toml
 	python3 -m venv $(VENV)
 	$(VENV)/bin/pip install -q torch==2.13.0
-	$(VENV)/bin/pip install -q -e ./runtime -e ".[dev,plot]"
+	$(VENV)/bin/pip install -q -e ./runtime -e ./runtime/research -e ".[dev,plot]"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -12,7 +12,7 @@ set -x
 # them), so that the whole demo stays under 10 minutes on 2 cores (about 2.5 minutes on this
 # project's machine on a fast day, and these 2 cores have run 3x slower); passes of 64 scenes
 # keep the training step's memory low (the same gradient as the preset's whole batches of 256).
-gcf train --config synth-edge --out "$out" --set train.epochs=15 --set train.micro_batch=64
+gcf train --config highway --out "$out" --set train.epochs=15 --set train.micro_batch=64
 gcf eval --ckpt "$out/best.pt" --json "$out/test_metrics.json"
 gcf export --ckpt "$out/best.pt" --out "$out/model.onnx" --quantize int8
 gcf data synth --scenario mixed --seed 999 --duration 60 --out "$out/tracks.csv"

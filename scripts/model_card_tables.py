@@ -7,9 +7,9 @@ and ``<!-- card:<block>:end -->``:
 - ``files``: each twin's file in `gcf_rt/models/` (the registry's), its precision and size as
   `gcf-rt models` prints them (MB = 10^6 bytes), and the temperature and the selected epoch's
   validation minADE / minFDE of its metadata (`gcf.val_metrics`);
-- ``metrics``: the eval records `models/<stem>.<split>.json` (`gcf eval`) of the model and of
+- ``metrics``: the eval records `models/<name>.<split>.json` (`gcf eval`) of the model and of
   the models it is compared with, beside constant velocity, with the change against one of them;
-- ``calibration``: the export's temperature fit, `models/<stem>.calibration.json`;
+- ``calibration``: the export's temperature fit, `models/<name>.calibration.json`;
 - ``cost``: C++ end to end per agent from a side-by-side record
   (`bench/results/side-by-side-*.json`), FLOPs per agent, and the training rate
   (`studies/results/cost/training-rate-*.json`);
@@ -104,11 +104,10 @@ def change(value: float, against: float) -> str:
 def eval_record(name: str) -> tuple[Path, dict]:
     """The `gcf eval` record of a shipped model: test, or validation where it has no test
     split (scripts/ship_model.sh writes exactly one)."""
-    stem = registered(name).stem
-    found = [p for p in sorted(RECORDS.glob(f"{stem}.*.json"))
+    found = [p for p in sorted(RECORDS.glob(f"{name}.*.json"))
              if p.name.split(".")[1] in ("test", "val")]
     if len(found) != 1:
-        raise SystemExit(f"{name}: expected one models/{stem}.<split>.json, found {found}")
+        raise SystemExit(f"{name}: expected one models/{name}.<split>.json, found {found}")
     return found[0], json.loads(found[0].read_text())
 
 
@@ -119,7 +118,7 @@ def model_row(record: dict, name: str) -> dict:
 
 def files_block(name: str) -> str:
     entry = registered(name)
-    rows = [("| selected as | file in `runtime/src/gcf_rt/models/` | precision | size | "
+    rows = [(f"| selected as | file in `{rel(entry.models_dir())}/` | precision | size | "
              "temperature |"), "|---|---|---|---|---|"]
     selections = ((f"`{name}`", Twin.FP32), (f"`{name}{INT8_SUFFIX}`", Twin.INT8),
                   (f"`gcf-rt explain --model {name}`", Twin.ATTENTION))
@@ -173,7 +172,7 @@ def metrics_block(name: str) -> str:
 
 def calibration_block(name: str) -> str:
     entry = registered(name)
-    path = RECORDS / f"{entry.stem}.calibration.json"
+    path = RECORDS / f"{entry.name}.calibration.json"
     fit = json.loads(path.read_text())
     temperature = read_metadata(entry.path()).temperature
     if abs(fit["temperature"] - temperature) > 1e-9:
@@ -192,11 +191,10 @@ def calibration_block(name: str) -> str:
 def by_motion_record(name: str) -> tuple[Path, dict] | None:
     """The `studies.calibration_by_motion` table of the shipped checkpoint on validation, from
     whichever record under studies/results/ holds it (None: not measured)."""
-    stem = registered(name).stem
     for path in sorted(STUDY_RESULTS.glob("calibration-by-motion-*.json")):
         for table in json.loads(path.read_text()):
             if table["split"] == "val" and \
-                    table["checkpoint"] == f"train/gcf_train/checkpoints/{stem}.pt":
+                    table["checkpoint"] == f"train/gcf_train/checkpoints/{name}.pt":
                 return path, table
     return None
 
@@ -304,17 +302,17 @@ def edge_block(name: str) -> str:
 
 def models_block() -> str:
     """runtime/README.md's table: every name `--model` accepts and its file."""
-    rows = ["| name | what | file in `gcf_rt/models/` |", "|---|---|---|"]
+    rows = ["| name | what | file (package) |", "|---|---|---|"]
     for entry in REGISTRY:
         meta = read_metadata(entry.path())
         default = " (default)" if entry.name == DEFAULT_MODEL else ""
         rows.append(f"| `{entry.name}`{default} | {MODELS[entry.name].label}, trained on "
                     f"`{meta.data}` ({meta.agent_type}s); [card](../docs/models/{entry.name}.md) "
-                    f"| `{entry.path().name}` |")
+                    f"| `{entry.path().name}` ({entry.package}) |")
         twin = entry.path(Twin.INT8)
         rows.append(f"| `{entry.name}{INT8_SUFFIX}` | its "
                     f"{PRECISION.get(read_metadata(twin).precision, 'fp32')} twin | "
-                    f"`{twin.name}` |")
+                    f"`{twin.name}` ({entry.package}) |")
     return "\n".join(rows) + "\n"
 
 

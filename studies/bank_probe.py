@@ -17,7 +17,7 @@ A bank spec is ``BANK+ENDS`` or ``BANK+ENDS:SMOOTHING``, e.g. ``tutr-shifted+raw
 "stretched" bank keeps the preset's ``mode_segments``, the others have none.
 
     python -m studies.bank_probe --scene zara1 --scene univ [--banks stretched+padded,plain+raw]
-    python -m studies.bank_probe --config pedestrian-edge   # every scene: no test split
+    python -m studies.bank_probe --config pedestrian   # every scene: no test split
 """
 from __future__ import annotations
 

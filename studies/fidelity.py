@@ -2,7 +2,7 @@
 differences from TUTR closes the gap, each trained at the shipped size and chosen on validation.
 
 Every point is ``gcf train`` on a scene's shipped-size preset (``zara1-edge`` / ``univ-edge``:
-`pedestrian-edge`'s d = 64, pre-selection 30 of K, one encoder layer, 80 epochs, patience 16)
+`pedestrian`'s d = 64, pre-selection 30 of K, one encoder layer, 80 epochs, patience 16)
 with some switches, in this order (zara1 first, then univ):
 
 1. ``today``: the preset as it is (stretched+padded bank, residual head, cosine 1e-3, batch 256);
@@ -37,15 +37,22 @@ import subprocess
 from pathlib import Path
 from typing import NamedTuple
 
+from gcf_train.data.eth_ucy import SCENES as ETH_UCY_SCENES
 from studies import accuracy_plan, runner
 from studies.runner import ROOT
 
 RUNS = Path("runs") / "fidelity"  # relative to ROOT
 RECORDS = runner.RESULTS / "fidelity"
-SCENES = ("zara1", "univ")
+SCENES = ("zara1", "univ")  # the scenes the recipe is chosen on
+# The chosen recipe on every leave-one-scene-out scene: the five-scene check and models/zoo/.
+ZOO_SCENES = ETH_UCY_SCENES
+CHOSEN = "plain-raw"
 PAGE = ROOT / "studies" / "fidelity.md"
 BLOCK = "fidelity-table"
 
+# The presets carry the chosen recipe since it was chosen; the baseline is the bank they had.
+TODAY = ['train.mode_bank="stretched"', 'train.mode_smoothing_ends="padded"',
+         "train.mode_segments=[0.5, 0.75]"]
 # The bank switches of each bank point (a non-stretched bank has no segments).
 BANKS = {
     "plain-raw": ['train.mode_bank="plain"', 'train.mode_smoothing_ends="raw"',
@@ -109,7 +116,9 @@ def plan(scene: str) -> list[Point]:
     tutr-raw beats plain-raw on validation, then TUTR's optimisation on the best of them all once
     they finished (each chosen on validation minFDE)."""
     preset = f"{scene}-edge"
-    today = Point(preset, "gcf", "today", [])
+    if scene not in SCENES:  # a scene the recipe was not chosen on: the chosen recipe alone
+        return [Point(preset, "gcf", CHOSEN, BANKS[CHOSEN])]
+    today = Point(preset, "gcf", "today", TODAY)
     plain, tutr = (Point(preset, "gcf", tag, sets) for tag, sets in BANKS.items())
     points = [today, plain]
     if load(plain.name):
@@ -210,7 +219,7 @@ def read_test(scene: str) -> None:
     if best is None:
         raise SystemExit(f"{scene}: no finished point to test")
     for p in {best.name: best, f"{scene}-edge-gcf-today": Point(f"{scene}-edge", "gcf",
-                                                                   "today", [])}.values():
+                                                                   "today", TODAY)}.values():
         if test_path(p.name).is_file():
             runner.say(f"{p.name}: test already read ({test_path(p.name)}); not again")
             continue
@@ -237,7 +246,7 @@ def summary() -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", nargs="*", choices=SCENES, help="scenes (default: all)")
+    parser.add_argument("--only", nargs="*", choices=ZOO_SCENES, help="scenes (default: all)")
     parser.add_argument("--no-start-after", metavar="HH:MM", help="UTC time after which no "
                         "run starts (a rerun resumes)")
     parser.add_argument("--summary", action="store_true", help="only write the table")

@@ -158,7 +158,7 @@ def test_init_is_checked_before_any_data_is_built(monkeypatch):
 
     monkeypatch.setattr(gcf_train.train, "train", refuse)
     monkeypatch.setattr("gcf_train.config.load_config", refuse)
-    result = runner.invoke(app, ["train", "--config", "synth", "--out", "x", "--init", "no.pt"])
+    result = runner.invoke(app, ["train", "--config", "highway", "--out", "x", "--init", "no.pt"])
     assert result.exit_code == 2 and "no such checkpoint" in result.output
 
 

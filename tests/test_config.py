@@ -1,6 +1,7 @@
 """Config presets and --set overrides."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -13,10 +14,10 @@ from gcf_train.config import (PRESETS, RunConfig, from_dict, load_config, parse_
 CONFIGS = Path(str(PRESETS))
 
 
-@pytest.mark.parametrize("preset", ["synth", "pedestrian", "eth", "hotel", "univ", "zara1", "zara2", "smoke"])
+@pytest.mark.parametrize("preset", sorted(p.stem for p in CONFIGS.glob("*.toml")))
 def test_every_preset_loads(preset):
     config = load_config(CONFIGS / f"{preset}.toml")
-    assert config.model.variant == "gcf"
+    assert config.model.variant == ("base" if preset == "highway-base" else "gcf")
 
 
 def test_overrides_are_typed_toml_literals():
@@ -28,7 +29,7 @@ def test_overrides_are_typed_toml_literals():
 
 
 def test_variant_switch_sets_encoder_and_decoder():
-    assert load_config(CONFIGS / "synth.toml", variant="base").model.variant == "base"
+    assert load_config(CONFIGS / "highway-large.toml", variant="base").model.variant == "base"
 
 
 @pytest.mark.parametrize("override, hint", [("train.epoch=3", "did you mean 'epochs'"),
@@ -36,7 +37,7 @@ def test_variant_switch_sets_encoder_and_decoder():
                                             ("model.encoder=transformer", "not one of")])
 def test_unknown_keys_and_values_fail_with_a_hint(override, hint):
     with pytest.raises(GcfError, match=hint):
-        load_config(CONFIGS / "synth.toml", [override])
+        load_config(CONFIGS / "highway-large.toml", [override])
 
 
 def test_bad_override_syntax():
@@ -46,13 +47,13 @@ def test_bad_override_syntax():
 
 def test_top_k_above_k_is_rejected():
     with pytest.raises(GcfError, match="top_k"):
-        load_config(CONFIGS / "synth.toml", ["model.top_k=200"])
+        load_config(CONFIGS / "highway-large.toml", ["model.top_k=200"])
 
 
 @pytest.mark.parametrize("preset, overrides, agent_type", [
-    ("synth", [], "vehicle"), ("zara1", [], "pedestrian"),
-    ("synth", ["data.source=csv"], "unknown"),
-    ("synth", ["data.source=csv", "data.agent_type=cyclist"], "cyclist"),
+    ("highway", [], "vehicle"), ("zara1", [], "pedestrian"),
+    ("highway", ["data.source=csv"], "unknown"),
+    ("highway", ["data.source=csv", "data.agent_type=cyclist"], "cyclist"),
     ("pedestrian", ["data.agent_type=wheelchair"], "wheelchair")])
 def test_agent_type_defaults_to_the_source_and_can_be_set(preset, overrides, agent_type):
     assert load_config(CONFIGS / f"{preset}.toml", overrides).data.resolved_agent_type == agent_type
@@ -65,7 +66,7 @@ def test_agent_type_must_be_a_word(value):
 
 
 def test_track_columns_are_one_table():
-    config = load_config(CONFIGS / "synth.toml", ["data.columns.time=frame", "data.columns.x=px"])
+    config = load_config("highway-large", ["data.columns.time=frame", "data.columns.x=px"])
     assert config.data.columns == ColumnMap(time="frame", x="px")
     whole = load_config(None, ['data.columns={agent="id"}'])
     assert whole.data.columns == ColumnMap(agent="id") and whole.data.dt_in is None
@@ -109,15 +110,28 @@ def test_a_preset_builds_on_its_base_table_by_table(tmp_path):
     assert (config.train.epochs, config.train.lr, config.model.k_modes) == (3, 1e-4, 9)
 
 
-def test_the_scene_presets_share_the_pedestrian_recipe():
-    recipe = load_config(CONFIGS / "pedestrian.toml")
-    assert recipe.data.held_out_scene == "all"  # on its own: the shipped pedestrian model
-    for scene, k in (("eth", 50), ("hotel", 90), ("univ", 50), ("zara1", 70), ("zara2", 50)):
-        config = load_config(CONFIGS / f"{scene}.toml")
-        assert config.data.held_out_scene == scene and config.model.k_modes == k
-        assert config.scene == recipe.scene
-        assert config.train.lr_schedule == recipe.train.lr_schedule == "cosine"
-    assert load_config(CONFIGS / "eth.toml").train.mode_segments == []
+def test_the_scene_presets_share_the_pedestrian_recipes():
+    """<scene>.toml is `pedestrian-large`'s recipe with one scene held out, <scene>-edge.toml
+    the shipped `pedestrian`'s: the same but for the scene and K."""
+    for suffix, shipped in (("", "pedestrian-large"), ("-edge", "pedestrian")):
+        recipe = load_config(CONFIGS / f"{shipped}.toml")
+        assert recipe.data.held_out_scene == "all"  # on its own: the shipped model
+        for scene, k in (("eth", 50), ("hotel", 90), ("univ", 50), ("zara1", 70), ("zara2", 50)):
+            config = load_config(CONFIGS / f"{scene}{suffix}.toml")
+            assert config.data.held_out_scene == scene and config.model.k_modes == k
+            assert config.scene == recipe.scene
+            assert replace(config.model, k_modes=recipe.model.k_modes) == recipe.model
+            assert config.train == recipe.train
+    # the bank chosen on validation (studies/fidelity.md): the paper's, with raw ends
+    bank = load_config("pedestrian").train
+    assert (bank.mode_bank, bank.mode_smoothing_ends, bank.mode_segments) == ("plain", "raw", [])
+
+
+def test_an_old_preset_name_is_its_new_one_with_a_warning(capsys):
+    for old, new in (("synth-edge", "highway"), ("synth-edge-base", "highway-base"),
+                     ("synth", "highway-large"), ("pedestrian-edge", "pedestrian")):
+        assert load_config(old) == load_config(new)
+        assert f"the preset {old!r} is now called {new!r}" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("text, message", [('base = "loop.toml"\n', "in a loop"),
@@ -132,7 +146,7 @@ def test_bad_bases_are_refused(tmp_path, text, message):
 def test_the_defaults_are_the_chosen_recipe_of_the_default_data():
     """The dataclasses hold the recipe the synth preset chose, so a config that names no recipe
     key trains what the presets train, not an older recipe."""
-    defaults, synth = load_config(None), load_config("synth")
+    defaults, synth = load_config(None), load_config("highway-large")
     for section, keys in {"model": ("mae_attention", "hid_context_norm", "d_model", "k_modes"),
                           "train": ("lr_schedule", "warmup_epochs", "patience", "epochs", "lr",
                                     "scale_aug")}.items():
@@ -141,7 +155,7 @@ def test_the_defaults_are_the_chosen_recipe_of_the_default_data():
 
 
 def test_a_checkpoint_saved_before_a_default_changed_is_read_as_it_was_trained():
-    saved = load_config("synth").to_dict()
+    saved = load_config("highway-large").to_dict()
     for section, key in (("model", "mae_attention"), ("model", "hid_context_norm"),
                          ("train", "lr_schedule"), ("train", "patience"),
                          ("train", "patience_steps")):
@@ -150,11 +164,12 @@ def test_a_checkpoint_saved_before_a_default_changed_is_read_as_it_was_trained()
     assert (old.model.mae_attention, old.model.hid_context_norm) == ("literal", "none")
     assert (old.train.lr_schedule, old.train.patience) == ("constant", 0)
     assert old.train.patience_steps == 0  # epochs-only patience, as before the key existed
-    assert from_dict(upgrade_saved(load_config("synth").to_dict())) == load_config("synth")
+    assert from_dict(upgrade_saved(load_config("highway-large").to_dict())) == \
+        load_config("highway-large")
 
 
 def test_a_preset_is_found_by_name_from_any_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert load_config("synth").data.source == "synth"
-    with pytest.raises(GcfError, match="not a preset name .*synth"):
+    assert load_config("highway").data.source == "synth"
+    with pytest.raises(GcfError, match="not a preset name .*highway"):
         load_config("nonexistent")

@@ -202,7 +202,7 @@ def test_a_changed_record_makes_its_cards_stale(tmp_path, monkeypatch):
     shutil.copytree(ROOT / "models", records, ignore=shutil.ignore_patterns("*.pt"))
     from gcf_rt.registry import registered
 
-    path = records / f"{registered('highway').stem}.test.json"
+    path = records / f"{registered('highway').name}.test.json"
     record = json.loads(path.read_text())
     record["gcf"]["minFDE"] += 0.01
     path.write_text(json.dumps(record))
@@ -229,17 +229,18 @@ def test_every_name_is_carded_and_in_the_runtime_table():
 def test_a_card_names_only_its_own_and_its_comparisons_files():
     """The -large cards once named the small models' files: a card may name the files of its
     model and of the models its tables compare it with, no other."""
-    from gcf_rt.registry import REGISTRY
+    from gcf_rt.registry import REGISTRY, RENAMED
 
     generator = _generator()
-    stems = {entry.stem: entry.name for entry in REGISTRY}
-    named = re.compile(r"\b(gcf_\w+?)(?:\.int8\.onnx|_attn\.onnx|\.onnx|\.pt|\.test\.json|"
+    names = "|".join(sorted((entry.name for entry in REGISTRY), key=len, reverse=True))
+    named = re.compile(rf"\b({names})(?:\.int8\.onnx|\.attn\.onnx|\.onnx|\.pt|\.test\.json|"
                        r"\.val\.json|\.calibration\.json)")
     wrong = {}
     for name, card in generator.MODELS.items():
         allowed = {name, *card.compare}
         text = (ROOT / "docs" / "models" / f"{name}.md").read_text()
-        others = {stems.get(stem, stem) for stem in named.findall(text)} - allowed
+        others = set(named.findall(text)) - allowed
+        others |= {old for old in RENAMED if old in text}  # a file name from before 0.2.0
         if others:
             wrong[name] = sorted(others)
     assert wrong == {}

@@ -97,7 +97,7 @@ def test_an_unknown_head_is_refused_naming_the_key():
 
 def test_the_default_is_todays_residual_head_also_for_old_checkpoints():
     assert load_config(None).model.regression_head == "residual"
-    for preset in ("pedestrian", "pedestrian-edge", "synth", "synth-edge", "zara1-edge"):
+    for preset in ("pedestrian", "pedestrian-large", "highway", "highway-large", "zara1-edge"):
         assert load_config(preset).model.regression_head == "residual"
     saved = load_config("smoke").to_dict()
     del saved["model"]["regression_head"]  # a checkpoint saved before the key existed

@@ -65,7 +65,7 @@ def steps_per_epoch(windows: int, batch_size: int = 256) -> int:
 
 
 @pytest.mark.parametrize("preset, windows", [
-    ("synth", 13_335), ("pedestrian", 30_553),
+    ("highway-large", 13_335), ("pedestrian-large", 30_553),
     ("univ", 9_874)])  # the fewest training windows of the scene presets
 def test_patience_in_steps_leaves_the_full_size_presets_as_recorded(preset, windows):
     """Their patience in epochs already spans more than train.patience_steps, so the stops the
@@ -75,7 +75,7 @@ def test_patience_in_steps_leaves_the_full_size_presets_as_recorded(preset, wind
 
 
 def test_patience_in_steps_outlasts_a_small_sets_noisy_epochs():
-    recipe = load_config("synth").train  # patience 5 epochs, at least 250 steps
+    recipe = load_config("highway-large").train  # patience 5 epochs, at least 250 steps
     # the issue's 1,800 training windows: 8 steps an epoch, so 5 epochs are only 40 steps
     assert steps_per_epoch(1_800) == 8 and patience_epochs(recipe, 8) == 32
     assert patience_epochs(TrainConfig(patience=5, patience_steps=0), 8) == 5  # epochs only

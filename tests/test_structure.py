@@ -174,9 +174,9 @@ def test_one_atomic_writer():
 def test_no_shipped_file_name_outside_the_registry():
     """Scripts, benchmarks, studies, build files and tests ask gcf_rt.registry (or
     gcf_train.shipped) for a shipped model's files instead of naming them."""
-    from gcf_rt.registry import REGISTRY
+    from gcf_rt.registry import REGISTRY, SUFFIXES
 
-    stems = [entry.stem for entry in REGISTRY]
+    stems = [f"{entry.name}{suffix}" for entry in REGISTRY for suffix in SUFFIXES.values()]
     code = (".py", ".sh", ".cmake", ".txt", ".toml", ".cpp", ".hpp")
     allowed = {"runtime/src/gcf_rt/registry.py",  # the one place that names them
                "runtime/tests/test_rt_registry.py"}  # which checks that it does

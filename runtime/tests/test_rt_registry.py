@@ -7,8 +7,8 @@ import pytest
 
 import gcf_rt.registry as registry
 from gcf_rt import GcfError, OnlinePredictor, Predictor, read_tracks_csv
-from gcf_rt.registry import (DEFAULT_MODEL, INT8_SUFFIX, RegisteredModel, Twin, list_models,
-                             model_names, registered, resolve_model)
+from gcf_rt.registry import (DEFAULT_MODEL, INT8_SUFFIX, REGISTRY, RegisteredModel, Twin,
+                             list_models, model_names, registered, resolve_model)
 from gcf_rt.session import read_metadata
 
 from rt_helpers import invoke_cli, read_prediction_csv, run_cli
@@ -18,8 +18,9 @@ HIGHWAY = registered("highway")
 
 @pytest.fixture
 def ghost(monkeypatch) -> RegisteredModel:
-    """A registered name whose files are not installed (as pedestrian is until it ships)."""
-    entry = RegisteredModel("ghost", "gcf_ghost_not_shipped", "synth")
+    """A registered name whose package is not installed (as `pedestrian` is without
+    gcf-rt-research)."""
+    entry = RegisteredModel("ghost", "highway", "gcf_rt_ghost_not_installed")
     monkeypatch.setattr(registry, "REGISTRY", (*registry.REGISTRY, entry))
     return entry
 
@@ -29,10 +30,10 @@ def test_names_are_each_registered_model_and_its_int8_twin():
     assert model_names() == ("highway", "highway-int8", "pedestrian", "pedestrian-int8",
                              "highway-base", "highway-base-int8", "highway-large",
                              "highway-large-int8", "pedestrian-large", "pedestrian-large-int8")
-    assert registered("pedestrian").path().name == "gcf_pedestrian.onnx"
+    assert registered("pedestrian").path().name == "pedestrian.onnx"
     assert {twin: HIGHWAY.path(twin).name for twin in Twin} == {
-        Twin.FP32: "gcf_synth.onnx", Twin.INT8: "gcf_synth.int8.onnx",
-        Twin.ATTENTION: "gcf_synth_attn.onnx"}
+        Twin.FP32: "highway.onnx", Twin.INT8: "highway.int8.onnx",
+        Twin.ATTENTION: "highway.attn.onnx"}
     with pytest.raises(GcfError, match="'highway-int8' is not a registered model name"):
         registered("highway-int8")
 
@@ -78,15 +79,38 @@ def test_listing_reads_each_installed_file_metadata():
 def test_a_name_not_installed_lists_and_is_refused_by_name(ghost):
     listed = {row.name: row for row in list_models()}
     assert listed["ghost"].metadata is None and listed["ghost-int8"].metadata is None
-    with pytest.raises(GcfError, match="'ghost' is registered but not installed"):
+    with pytest.raises(GcfError, match="'ghost' is registered but not installed: .* "
+                                       "pip install gcf-rt-research"):
         Predictor("ghost")
     done = invoke_cli("models")
     assert done.returncode == 0, done.stderr
     rows = {line.split()[0]: line for line in done.stdout.splitlines()}
-    assert "not installed (gcf_ghost_not_shipped.onnx)" in rows["ghost"]
+    assert "not installed (pip install gcf-rt-research)" in rows["ghost"]
     assert "not installed" not in rows["highway"]
     paths = invoke_cli("models", "--paths").stdout
     assert "ghost" not in paths
+
+
+def test_the_research_models_ship_apart_from_the_runtime():
+    """Plain gcf-rt holds the MIT models only; the ETH/UCY ones are gcf-rt-research's."""
+    import gcf_rt
+
+    runtime = Path(gcf_rt.__file__).parent / "models"
+    for entry in REGISTRY:
+        research = "research use" in read_metadata(entry.path()).license
+        assert (entry.package == "gcf_rt_research") == research, entry.name
+        assert entry.path().parent.samefile(runtime) != research
+
+
+def test_an_old_file_stem_is_its_new_name_with_a_warning(capsys):
+    assert resolve_model("gcf_synth") == HIGHWAY.path()
+    assert resolve_model("gcf_pedestrian_large-int8") == registered("pedestrian-large").path(
+        Twin.INT8)
+    assert registered("gcf_synth_base").name == "highway-base"
+    warned = capsys.readouterr().err
+    assert "the model 'gcf_synth' is now called 'highway'; the old name is accepted until 0.3.0" \
+        in warned
+    assert "'gcf_pedestrian_large-int8' is now called 'pedestrian-large-int8'" in warned
 
 
 def test_models_command_shows_metadata_facts():

@@ -1,5 +1,5 @@
 """Declarative run configuration: TOML presets (``gcf_train/configs/``, shipped with the package
-and found by name: ``--config synth``) plus ``--set key=value`` overrides.
+and found by name: ``--config highway``) plus ``--set key=value`` overrides.
 
 Every section is a frozen dataclass; an unknown section or key fails with a close-match hint, and
 override values are parsed as TOML literals (``model.encoder="standard"``, ``train.epochs=3``).
@@ -19,6 +19,7 @@ except ModuleNotFoundError:  # Python 3.10
 
 from gcf_rt.contract import UNSPECIFIED_LICENSE, VARIANTS, check_top_k
 from gcf_rt.errors import GcfError
+from gcf_rt.registry import renamed
 from gcf_rt.spec import SceneSpec
 from gcf_rt.tracks import ColumnMap
 from gcf_train.modules.hid import HID_CONTEXT_NORMS
@@ -401,12 +402,22 @@ def preset_names() -> list[str]:
                   if p.name.endswith(".toml"))
 
 
+# Presets named after the models they make since 0.2.0 (preset `highway` makes `highway`); the old
+# names are accepted until 0.3.0. `pedestrian` itself changed meaning: it made `pedestrian-large`
+# and now makes `pedestrian` (the old `pedestrian-edge`).
+RENAMED_PRESETS = {"synth-edge": "highway", "synth-edge-base": "highway-base",
+                   "synth": "highway-large", "pedestrian-edge": "pedestrian"}
+
+
 def preset_path(name_or_path: str | Path) -> Path:
-    """A config file: an existing path as it is, else a shipped preset's name (``synth``), else
-    GcfError naming the presets there are."""
+    """A config file: an existing path as it is, else a shipped preset's name (``highway``; an
+    old name, with a warning, as its new one), else GcfError naming the presets there are."""
     path = Path(name_or_path)
     if path.is_file():
         return path
+    if len(path.parts) == 1 and path.name.removesuffix(".toml") in RENAMED_PRESETS:
+        old = path.name.removesuffix(".toml")
+        path = Path(renamed(old, RENAMED_PRESETS[old], "preset"))
     shipped = Path(str(PRESETS.joinpath(f"{path.name.removesuffix('.toml')}.toml")))
     if len(path.parts) == 1 and shipped.is_file():
         return shipped

@@ -1,9 +1,10 @@
 """The checkpoints of the shipped models (`gcf_rt.registry` names them), which this package
 carries so that ``gcf train --init highway`` works wherever gcf is installed.
 
-``python -m gcf_train.shipped NAME`` prints ``<preset> <stem> <split>`` for scripts/ship_model.sh:
-the preset that makes the model, its file stem, and the split its figures are scored on (test,
-or validation where the preset trains on every recording and so has no test split).
+``python -m gcf_train.shipped NAME`` prints ``<preset> <models folder> <split>`` for
+scripts/ship_model.sh: the preset that makes the model, the folder of the package that ships its
+ONNX files, and the split its figures are scored on (test, or validation where the preset trains
+on every recording and so has no test split).
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ CHECKPOINTS = resources.files("gcf_train").joinpath("checkpoints")
 
 def checkpoint_path(name: str) -> Path:
     """The checkpoint a registered model was exported from (GcfError for another name)."""
-    return Path(str(CHECKPOINTS.joinpath(f"{registered(name).stem}.pt")))
+    return Path(str(CHECKPOINTS.joinpath(f"{registered(name).name}.pt")))
 
 
 def is_shipped_name(value: str | Path) -> bool:
@@ -50,4 +51,4 @@ def score_split(name: str) -> str:
 
 if __name__ == "__main__":
     entry = registered(sys.argv[1])
-    print(entry.preset, entry.stem, score_split(entry.name))
+    print(entry.preset, entry.models_dir(), score_split(entry.name))

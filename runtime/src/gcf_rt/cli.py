@@ -23,8 +23,8 @@ from gcf_rt.explain import EXPLANATION_JSON, agent_scene, require_attention, wri
 from gcf_rt.output import PredictionWriter, check_output_path
 from gcf_rt.plausibility import implausibility_warnings
 from gcf_rt.predictor import Predictor
-from gcf_rt.registry import (DEFAULT_MODEL, REGISTRY, ListedModel, Twin, list_models, model_names,
-                             resolve_model)
+from gcf_rt.registry import (DEFAULT_MODEL, REGISTRY, RESEARCH_DISTRIBUTION, ListedModel,
+                             RegisteredModel, Twin, list_models, model_names, resolve_model)
 from gcf_rt.results import Prediction
 from gcf_rt.text_rows import DELIMITERS, parse_delimiter
 from gcf_rt.tracks import COLUMN_OPTIONS, ColumnMap, TrackTable, read_tracks_csv
@@ -338,7 +338,7 @@ def models(paths: Annotated[bool, typer.Option(
     metrics, size."""
     with _bad_input_exits():
         if paths:
-            for entry in REGISTRY:
+            for entry in filter(RegisteredModel.installed, REGISTRY):
                 for twin in Twin:
                     if entry.path(twin).is_file():
                         typer.echo(f"{entry.name}\t{twin.value}\t{entry.path(twin).resolve()}")
@@ -358,7 +358,9 @@ _MODEL_COLUMNS = ("name", "agents", "data", "precision", "dt", "horizon", "valid
 def _model_row(listed: ListedModel) -> tuple[str, ...]:
     meta = listed.metadata
     if meta is None:
-        return (listed.name, f"not installed ({listed.path.name})")
+        missing = (f"pip install {RESEARCH_DISTRIBUTION}" if listed.path is None
+                   else listed.path.name)
+        return (listed.name, f"not installed ({missing})")
     metrics = " ".join(f"{key} {value:.3f}" for key, value in meta.val_metrics.items())
     return (listed.name, meta.agent_type, meta.data, meta.precision, f"{meta.dt:g} s",
             f"{meta.t_pred * meta.dt:g} s", metrics or "-",

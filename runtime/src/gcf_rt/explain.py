@@ -30,7 +30,7 @@ from gcf_rt.tracks import GridTracks, TrackTable, grid_times, prediction_time, r
 
 EXPLANATION_JSON = "explanation.json"
 NO_ATTENTION = ("model has no attention outputs; export one with "
-                "`gcf export --ckpt best.pt --with-attention --out model_attn.onnx`")
+                "`gcf export --ckpt best.pt --with-attention --out model.attn.onnx`")
 _OUTPUT_NAME = re.compile(rf"{ATTENTION_PREFIX}({ENCODER}|{DECODER})(\d+)_(\w+)")
 
 

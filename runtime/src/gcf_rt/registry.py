@@ -1,12 +1,17 @@
-"""Named models shipped inside the package: a name stands for an fp32 export and its twins.
+"""Named models shipped as package data: a name stands for an fp32 export and its twins.
 
-Each name has a file stem in ``gcf_rt/models/``: ``<stem>.onnx`` (fp32), ``<stem>.int8.onnx``
-(static int8, chosen with the name ``<name>-int8``) and ``<stem>_attn.onnx`` (fp32 with the
-attention outputs, which `gcf-rt explain` picks for a name). A name may be registered before its
-files ship; it then lists as not installed and is refused by name when asked for.
+A name's files lie in its package's ``models/`` folder: ``<name>.onnx`` (fp32),
+``<name>.int8.onnx`` (static int8, chosen with the name ``<name>-int8``) and ``<name>.attn.onnx``
+(fp32 with the attention outputs, which `gcf-rt explain` picks for a name); its checkpoint in
+gcf_train is ``<name>.pt``. The MIT models ship in ``gcf_rt`` itself; the research-use ones
+(trained on ETH/UCY, MODEL_LICENSES.md) in ``gcf_rt_research`` (``pip install
+gcf-rt-research``), so that a product image with plain ``gcf-rt`` holds only MIT weights. A name
+whose package is not installed lists as not installed and is refused with how to get it.
 """
 from __future__ import annotations
 
+import importlib.util
+import sys
 from dataclasses import dataclass
 from enum import Enum
 from importlib import resources
@@ -25,36 +30,66 @@ class Twin(str, Enum):
     ATTENTION = "attention"
 
 
-_SUFFIXES = {Twin.FP32: ".onnx", Twin.INT8: ".int8.onnx", Twin.ATTENTION: "_attn.onnx"}
+SUFFIXES = {Twin.FP32: ".onnx", Twin.INT8: ".int8.onnx", Twin.ATTENTION: ".attn.onnx"}
 INT8_SUFFIX = "-int8"  # appended to a name to choose its int8 twin
+RESEARCH_PACKAGE, RESEARCH_DISTRIBUTION = "gcf_rt_research", "gcf-rt-research"
 
 
 @dataclass(frozen=True)
 class RegisteredModel:
-    name: str
-    stem: str  # file name stem inside gcf_rt/models/ (and of its checkpoint in gcf_train)
+    name: str  # also the stem of its files
     preset: str  # the training preset that makes it (`gcf train --config <preset>`)
+    package: str = "gcf_rt"  # the package whose models/ folder holds its files
+
+    def installed(self) -> bool:
+        return importlib.util.find_spec(self.package) is not None
+
+    def models_dir(self) -> Path:
+        """Its package's models/ folder; GcfError, with how to install it, when it is absent."""
+        if not self.installed():
+            raise GcfError(f"{self.name!r} is registered but not installed: it ships in "
+                           f"{RESEARCH_DISTRIBUTION} (research use only, MODEL_LICENSES.md); "
+                           f"pip install {RESEARCH_DISTRIBUTION}", field="model")
+        # pip installs the package as plain files, so the resource is a real path.
+        return Path(str(resources.files(self.package).joinpath("models")))
 
     def path(self, twin: Twin = Twin.FP32) -> Path:
-        # pip installs the package as plain files, so the resource is a real path.
-        return Path(str(resources.files("gcf_rt").joinpath("models", self.stem + _SUFFIXES[twin])))
+        return self.models_dir() / f"{self.name}{SUFFIXES[twin]}"
 
 
-# The stems keep the names the files shipped under (gcf_synth: the synthetic-ramp highway
-# model). Everything that needs a shipped file asks this table for it.
+# Everything that needs a shipped file asks this table for it.
 # The default names are sized for a vehicle CPU; the "-large" ones are the d = 128 models they
 # replaced, for users who have the compute; `highway-base` is `highway` on the Base variant, as
 # accurate at lower cost (studies/README.md, "Cost and accuracy").
-REGISTRY = (RegisteredModel("highway", "gcf_synth", "synth-edge"),
-            RegisteredModel("pedestrian", "gcf_pedestrian", "pedestrian-edge"),
-            RegisteredModel("highway-base", "gcf_synth_base", "synth-edge-base"),
-            RegisteredModel("highway-large", "gcf_synth_large", "synth"),
-            RegisteredModel("pedestrian-large", "gcf_pedestrian_large", "pedestrian"))
+REGISTRY = (RegisteredModel("highway", "highway"),
+            RegisteredModel("pedestrian", "pedestrian", RESEARCH_PACKAGE),
+            RegisteredModel("highway-base", "highway-base"),
+            RegisteredModel("highway-large", "highway-large"),
+            RegisteredModel("pedestrian-large", "pedestrian-large", RESEARCH_PACKAGE))
+# The file stems the models shipped under until 0.2.0, accepted as names until 0.3.0.
+RENAMED = {"gcf_synth": "highway", "gcf_synth_base": "highway-base",
+           "gcf_synth_large": "highway-large", "gcf_pedestrian": "pedestrian",
+           "gcf_pedestrian_large": "pedestrian-large"}
 DEFAULT_MODEL = "highway"
+
+
+def renamed(old: str, new: str, kind: str) -> str:
+    """``new``, after a one-line warning on stderr that ``old`` is a name from before 0.2.0."""
+    print(f"warning: the {kind} {old!r} is now called {new!r}; the old name is accepted "
+          "until 0.3.0", file=sys.stderr)
+    return new
+
+
+def current_name(name: str) -> str:
+    """A registered name as it is today (an old stem, with its warning, as its new name)."""
+    base, int8 = (name[:-len(INT8_SUFFIX)], INT8_SUFFIX) if name.endswith(INT8_SUFFIX) \
+        else (name, "")
+    return renamed(name, RENAMED[base] + int8, "model") if base in RENAMED else name
 
 
 def registered(name: str) -> RegisteredModel:
     """The entry of a registered name (``highway``, not ``highway-int8``), else GcfError."""
+    name = current_name(name)
     for entry in REGISTRY:
         if entry.name == name:
             return entry
@@ -81,6 +116,7 @@ def resolve_model(model: str | Path | None, *, attention: bool = False) -> Path:
     as_path = Path(name)
     if model is not None and (as_path.is_file() or _looks_like_path(as_path)):
         return as_path
+    name = current_name(name)
     selectable = _selectable()
     if name not in selectable:
         raise GcfError(f"{name!r} is neither a file nor a registered model name ("
@@ -93,7 +129,7 @@ def resolve_model(model: str | Path | None, *, attention: bool = False) -> Path:
         twin = Twin.ATTENTION
     path = entry.path(twin)
     if not path.is_file():
-        raise GcfError(f"{name!r} is registered but not installed (no {path.name} in "
+        raise GcfError(f"{name!r} is registered but its file is missing (no {path.name} in "
                        f"{path.parent})", field="model")
     return path
 
@@ -107,7 +143,7 @@ class ListedModel:
     """One selectable name: its file and, when installed, the file's metadata."""
 
     name: str
-    path: Path
+    path: Path | None  # None: its package is not installed
     metadata: ModelMetadata | None  # None: not installed
 
 
@@ -115,6 +151,7 @@ def list_models() -> tuple[ListedModel, ...]:
     """Every name `resolve_model` accepts, in registry order, with what its file says."""
     listed = []
     for name, (entry, twin) in _selectable().items():
-        path = entry.path(twin)
-        listed.append(ListedModel(name, path, read_metadata(path) if path.is_file() else None))
+        path = entry.path(twin) if entry.installed() else None
+        listed.append(ListedModel(name, path, read_metadata(path)
+                                  if path is not None and path.is_file() else None))
     return tuple(listed)
