@@ -217,27 +217,52 @@ def by_motion_block(name: str) -> str:
 
 
 ZOO = RECORDS / "zoo" / "zoo.json"
+ACCURACY_RUNS = STUDY_RESULTS / "accuracy"
+SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
+
+
+def held_out_rows(name: str) -> tuple[list[tuple[str, str, dict]], str]:
+    """The leave-one-scene-out models of a model's recipe, each trained without one scene and
+    tested on it once: (scene, checkpoint, facts) rows and where they come from. `pedestrian`'s
+    are models/zoo/'s; `pedestrian-large`'s the d = 128 runs of the accuracy study."""
+    if name == "pedestrian":
+        zoo = json.loads(ZOO.read_text())
+        owed = f" Not trained yet: {', '.join(zoo['missing'])}." if zoo["missing"] else ""
+        return [(scene, f"`models/zoo/{scene}.pt`", entry) for scene, entry in
+                zoo["models"].items()], (
+            f"From `{rel(ZOO)}` (`python -m studies.fidelity --zoo`): the `pedestrian` preset's "
+            "recipe with one scene held out (`<scene>-edge`: d = 64, 30 of K modes pre-selected, "
+            "one encoder layer, the paper's mode bank; K per scene), seed 0, selected on the "
+            "validation parts of the other scenes, test read once; each scores again with "
+            f"`gcf eval --ckpt models/zoo/<scene>.pt --split test`.{owed}")
+    rows = []
+    for scene in SCENES:
+        record = json.loads((ACCURACY_RUNS / f"{scene}-gcf-s0.json").read_text())
+        rows.append((scene, "not published", {"best_epoch": record["best_epoch"],
+                                             "test": record["test"]["gcf"],
+                                             "cv": record["test"]["cv"]}))
+    return rows, (f"From `{rel(ACCURACY_RUNS)}/<scene>-gcf-s0.json` (`python -m studies.accuracy`, "
+                  "[accuracy-v2](../../studies/accuracy-v2.md)): the `pedestrian-large` recipe "
+                  "with one scene held out (`<scene>.toml`; K per scene), seed 0, selected on the "
+                  "validation parts of the other scenes, test scored once.")
 
 
 def held_out_block(name: str) -> str:
-    """The leave-one-scene-out models of models/zoo/ (each ETH/UCY scene held out in turn): the
-    held-out estimate for a model trained on every recording, which has no test split."""
-    zoo = json.loads(ZOO.read_text())
+    """The held-out estimate for a model trained on every recording, which has no test split."""
+    found, source = held_out_rows(name)
     rows = [("| held-out scene | checkpoint | best epoch | test minADE / minFDE | "
              "constant velocity |"), "|---|---|---|---|---|"]
-    for run, entry in zoo["models"].items():
+    for scene, checkpoint, entry in found:
         test, cv = entry["test"], entry["cv"]
-        rows.append(f"| {run.split('-')[0]} | `models/zoo/{run}.pt` | {entry['best_epoch']} | "
+        rows.append(f"| {scene} | {checkpoint} | {entry['best_epoch']} | "
                     f"{test['minADE']:.3f} / {test['minFDE']:.3f} | "
                     f"{cv['minADE']:.3f} / {cv['minFDE']:.3f} |")
-    tests = [entry["test"] for entry in zoo["models"].values()]
-    mean = {m: sum(t[m] for t in tests) / len(tests) for m in ("minADE", "minFDE")}
-    rows.append(f"| mean of the {len(tests)} | | | {mean['minADE']:.3f} / {mean['minFDE']:.3f} | |")
-    owed = f" Not trained yet: {', '.join(zoo['missing'])}." if zoo["missing"] else ""
-    return "\n".join(rows) + (
-        f"\n\nFrom `{rel(ZOO)}` (`python -m studies.accuracy --zoo`): GCF on the `pedestrian` "
-        "recipe at d = 128 (the recipe of `pedestrian-large`; K per scene), seed 0, selected on "
-        f"the validation parts of the other scenes, test scored once.{owed}\n")
+    tests = [entry["test"] for _, _, entry in found]
+    if tests:
+        mean = {m: sum(t[m] for t in tests) / len(tests) for m in ("minADE", "minFDE")}
+        rows.append(f"| mean of the {len(tests)} | | | {mean['minADE']:.3f} / "
+                    f"{mean['minFDE']:.3f} | |")
+    return "\n".join(rows) + f"\n\n{source}\n"
 
 
 def _latest(pattern: str, has: Callable[[dict], bool]) -> Path:

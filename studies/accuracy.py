@@ -8,8 +8,6 @@ runs into ``studies/results/accuracy-<date>.{json,md}`` and the validation-curve
     python -m studies.accuracy                # run what is missing, in priority order
     python -m studies.accuracy --workers 2    # two runs at a time, 1 thread each
     python -m studies.accuracy --summary      # only merge finished runs
-    python -m studies.accuracy --zoo          # the five leave-one-scene-out GCF models (seed 0),
-                                            # trained if missing, published to models/zoo/
 
 Small models train faster as parallel single-threaded runs than as one multi-threaded run: on 2
 cores two 1-thread runs gave 1.5x the samples/s of one 2-thread run (981 against 649).
@@ -69,8 +67,6 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", help="data names to run (default: all)")
     parser.add_argument("--runs", nargs="*", help="run names to run, e.g. synth-gcf-s2; "
                         "they run in the plan's order, not the order given (default: all)")
-    parser.add_argument("--zoo", action="store_true", help="only the leave-one-scene-out GCF "
-                        "models of seed 0, then publish their checkpoints to models/zoo/")
     parser.add_argument("--workers", type=int, default=1, help="runs trained at the same time")
     parser.add_argument("--threads", type=int, help="torch threads per run (default: the "
                         "cores divided among the workers)")
@@ -80,23 +76,12 @@ def main() -> None:
         jobs = [job for job in accuracy_plan.plan()
                 if not accuracy_results.is_finished(job.name)
                 and (not args.only or job.data in args.only)
-                and (not args.runs or job.name in args.runs)
-                and (not args.zoo or job in accuracy_plan.zoo())]
+                and (not args.runs or job.name in args.runs)]
         print(f"{len(jobs)} runs to go, {args.workers} at a time, {threads} thread(s) each",
               flush=True)
         runner.run_all(jobs, lambda job: run_and_record(job, threads), args.workers,
                        after_each=summarize_in_fresh_process)
     summarize()
-    if args.zoo:
-        path, index = accuracy_results.publish_zoo(
-            lambda name: accuracy_plan.ROOT / accuracy_plan.RUNS / name,
-            [job.name for job in accuracy_plan.zoo()])
-        print(path)
-        accuracy_report.embed_in_readme(accuracy_report.zoo_table(index), "models/zoo/zoo.json",
-                                        block="zoo", command="python -m studies.accuracy --zoo",
-                                        readme=accuracy_report.STUDIES / "accuracy-v2.md")
-        if index["missing"]:  # what finished is published; the rest is still owed
-            raise SystemExit(f"zoo incomplete: {', '.join(index['missing'])} did not finish")
 
 
 if __name__ == "__main__":

@@ -23,6 +23,9 @@ SEEDS = (0, 1, 2)
 MAIN_PAIR = ("gcf", "base")
 FIRST_SCENES = ("zara1", "hotel")  # also the ones with 3 seeds and the ablations
 SYNTH = "synth"
+# The preset of a data name where they differ: the runs on the ramp keep the name they were
+# recorded under; their recipe is the preset called `highway-large` since 0.2.0.
+PRESETS = {SYNTH: "highway-large"}
 
 
 class Job(NamedTuple):
@@ -59,11 +62,6 @@ def plan() -> list[Job]:
     return main_first + ramp_ablation + main_later + scene_ablation + seeds + rest
 
 
-def zoo() -> list[Job]:
-    """The leave-one-scene-out GCF models that models/zoo/ publishes: seed 0 of each scene."""
-    return [job(scene, "gcf", 0) for scene in SCENES]
-
-
 class Planned(Protocol):
     """What a study's run needs: its name, preset, variant and overrides (a `Job`, or another
     study's point)."""
@@ -79,7 +77,7 @@ def commands(job: Planned, threads: int, runs: Path = RUNS) -> tuple[list[str], 
     run_dir = runs / job.name
     # Threads change speed, not the hyperparameters, so they stay out of ``overrides``.
     sets = [a for o in job.overrides + [f"train.threads={threads}"] for a in ("--set", o)]
-    train = ["python", "-m", "gcf_cli", "train", "--config", job.data,
+    train = ["python", "-m", "gcf_cli", "train", "--config", PRESETS.get(job.data, job.data),
              "--variant", job.variant, "--out", str(run_dir), "--resume", "--no-progress", *sets]
     evaluate = ["python", "-m", "gcf_cli", "eval", "--ckpt", str(run_dir / "best.pt"),
                 "--split", "test", "--json", str(run_dir / "test.json")]

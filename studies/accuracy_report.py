@@ -45,19 +45,6 @@ def embed_in_readme(text: str, source: str, block: str = "accuracy-report",
     path.write_text(f"{head}{body}{end}{tail}")
 
 
-def zoo_table(index: dict) -> str:
-    """The published leave-one-scene-out checkpoints (models/zoo/zoo.json) as markdown."""
-    rows = ["| checkpoint | SHA-256 | bytes | best epoch | test minADE / minFDE | CV |",
-            "|---|---|---|---|---|---|"]
-    for name, entry in index["models"].items():
-        test, cv = entry["test"], entry["cv"]
-        rows.append(f"| `models/zoo/{name}.pt` | `{entry['sha256']}` | {entry['bytes']:,} | "
-                    f"{entry['best_epoch']} | {pair(test['minADE'], test['minFDE'])} | "
-                    f"{pair(cv['minADE'], cv['minFDE'])} |")
-    owed = index["missing"]
-    return "\n".join(rows) + "\n" + (f"\nNot trained yet: {', '.join(owed)}.\n" if owed else "")
-
-
 NAMES = {"gcf": "GCF", "base": "Base, TUTR-style", "g-mae": "G-MAE, Base + MAE",
          "g-hid": "G-HID, Base + HID", "cv": "constant velocity"}
 METRICS = ("minADE", "minFDE", "MR-2", "MR-3", "CVaR-20")

@@ -25,6 +25,9 @@ a second read is refused.
     python -m studies.fidelity --no-start-after 16:50   # start no run after this UTC time
     python -m studies.fidelity --summary                # the validation table
     python -m studies.fidelity --test zara1             # test, once: chosen point and baseline
+    python -m studies.fidelity --pairs univ             # GCF and Base, 3 seeds, test once
+    python -m studies.fidelity --zoo                    # the chosen recipe on all five scenes:
+                                                        # trained, test read once, models/zoo/
 """
 from __future__ import annotations
 
@@ -34,11 +37,12 @@ import json
 import math
 import re
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
 from gcf_train.data.eth_ucy import SCENES as ETH_UCY_SCENES
-from studies import accuracy_plan, runner
+from studies import accuracy_plan, runner, zoo
 from studies.runner import ROOT
 
 RUNS = Path("runs") / "fidelity"  # relative to ROOT
@@ -47,6 +51,7 @@ SCENES = ("zara1", "univ")  # the scenes the recipe is chosen on
 # The chosen recipe on every leave-one-scene-out scene: the five-scene check and models/zoo/.
 ZOO_SCENES = ETH_UCY_SCENES
 CHOSEN = "plain-raw"
+SEEDS, PAIR = (0, 1, 2), ("gcf", "base")
 PAGE = ROOT / "studies" / "fidelity.md"
 BLOCK = "fidelity-table"
 
@@ -153,21 +158,61 @@ def too_late(deadline: str | None) -> bool:
     return (now.hour, now.minute) >= (hour, minute)
 
 
-def run(scenes: list[str], deadline: str | None) -> None:
-    """Run the first unfinished point of each scene in turn, replanning after each."""
-    for scene in scenes:
-        while True:
-            todo = [p for p in plan(scene) if not record_path(p.name).is_file()]
-            if not todo:
-                break
-            if too_late(deadline):
-                runner.say(f"not starting {todo[0].name}: past {deadline} UTC; rerun to resume")
-                return
-            try:
-                runner.say(train_point(todo[0]))
-            except subprocess.CalledProcessError as err:
-                runner.say(f"run {todo[0].name} failed ({err}); see its train.log")
-                return
+def run(planned: Callable[[], list[Point]], deadline: str | None) -> None:
+    """Train the first unfinished point of ``planned()`` until none is left, asking again after
+    each (a later point may depend on an earlier one's result)."""
+    while todo := [p for p in planned() if not record_path(p.name).is_file()]:
+        if too_late(deadline):
+            runner.say(f"not starting {todo[0].name}: past {deadline} UTC; rerun to resume")
+            return
+        try:
+            runner.say(train_point(todo[0]))
+        except subprocess.CalledProcessError as err:
+            runner.say(f"run {todo[0].name} failed ({err}); see its train.log")
+            return
+
+
+def final_point(scene: str, variant: str = "gcf", seed: int = 0) -> Point:
+    """The chosen recipe with ``scene`` held out, for one variant and seed; GCF's seed 0 is
+    models/zoo/<scene>.pt."""
+    seeded = [f"train.seed={seed}"] if seed else []
+    return Point(f"{scene}-edge", variant, CHOSEN + (f"-s{seed}" if seed else ""),
+                 BANKS[CHOSEN] + seeded)
+
+
+def zoo_point(scene: str) -> Point:
+    return final_point(scene)
+
+
+def pair_points(scene: str) -> list[Point]:
+    """GCF and Base on the chosen recipe, seed by seed (the paper's comparison, sec. 3)."""
+    return [final_point(scene, v, seed) for seed in SEEDS for v in PAIR]
+
+
+def pairs_table(scene: str) -> str:
+    """Per seed, GCF against Base on validation and on test (each read once), and the paired
+    change of GCF's minFDE against Base's."""
+    lines = [f"### {scene}: GCF against Base on the chosen recipe", "",
+             "| seed | GCF val minFDE | Base val minFDE | GCF test minADE / minFDE | "
+             "Base test minADE / minFDE | GCF vs Base (test minFDE) |", "|---|---|---|---|---|---|"]
+    changes = []
+    for seed in SEEDS:
+        gcf, base = (final_point(scene, v, seed) for v in PAIR)
+        if not all(load(p.name) and test_path(p.name).is_file() for p in (gcf, base)):
+            continue
+        val = [best_validation(load(p.name))["minFDE"] for p in (gcf, base)]
+        test = [_metrics(json.loads(test_path(p.name).read_text())) for p in (gcf, base)]
+        changes.append(100 * (test[0]["minFDE"] / test[1]["minFDE"] - 1))
+        lines.append(f"| {seed} | {val[0]:.4f} | {val[1]:.4f} | {test[0]['minADE']:.4f} / "
+                     f"{test[0]['minFDE']:.4f} | {test[1]['minADE']:.4f} / "
+                     f"{test[1]['minFDE']:.4f} | {changes[-1]:+.1f} % |")
+    if not changes:
+        return f"{scene}: no finished GCF and Base pair yet\n"
+    mean = sum(changes) / len(changes)
+    spread = (sum((c - mean) ** 2 for c in changes) / (len(changes) - 1)) ** 0.5 \
+        if len(changes) > 1 else float("nan")
+    lines += ["", f"Paired change over {len(changes)} seed(s): {mean:+.1f} % ± {spread:.1f}."]
+    return "\n".join(lines) + "\n"
 
 
 def rows(scene: str) -> list[tuple[Point, dict]]:
@@ -213,50 +258,96 @@ def test_path(name: str) -> Path:
     return RECORDS / f"{name}.test.json"
 
 
+def test_command(point: Point) -> list[str]:
+    return ["python", "-m", "gcf_cli", "eval", "--ckpt", str(RUNS / point.name / "best.pt"),
+            "--split", "test", "--json", str(test_path(point.name).relative_to(ROOT))]
+
+
+def read_test_once(point: Point) -> None:
+    """A finished point's test metrics into ``<point>.test.json``; a second read is refused."""
+    if test_path(point.name).is_file():
+        runner.say(f"{point.name}: test already read ({test_path(point.name)}); not again")
+    elif not record_path(point.name).is_file():
+        runner.say(f"{point.name}: not finished; no test")
+    else:
+        runner.run_logged([test_command(point)], ROOT / RUNS / point.name / "test.log")
+        runner.say(f"{point.name}: test "
+                   f"{_metrics(json.loads(test_path(point.name).read_text()))}")
+
+
 def read_test(scene: str) -> None:
-    """Test, once: the chosen point and the baseline; refuses a second read."""
+    """Test, once: the chosen point and the baseline."""
     best = chosen(scene)
     if best is None:
         raise SystemExit(f"{scene}: no finished point to test")
-    for p in {best.name: best, f"{scene}-edge-gcf-today": Point(f"{scene}-edge", "gcf",
-                                                                   "today", TODAY)}.values():
-        if test_path(p.name).is_file():
-            runner.say(f"{p.name}: test already read ({test_path(p.name)}); not again")
+    for point in {best.name: best, f"{scene}-edge-gcf-today": Point(f"{scene}-edge", "gcf",
+                                                                    "today", TODAY)}.values():
+        read_test_once(point)
+
+
+def publish_zoo() -> dict:
+    """models/zoo/: each scene's chosen-recipe point, test read once, published with the index
+    (then ``python scripts/model_card_tables.py`` puts it in the `pedestrian` card)."""
+    finished, owed = {}, []
+    for scene in ZOO_SCENES:
+        point = zoo_point(scene)
+        read_test_once(point)
+        record = load(point.name)
+        if record is None or not test_path(point.name).is_file():
+            owed.append(scene)
             continue
-        if not record_path(p.name).is_file():
-            runner.say(f"{p.name}: not finished; no test")
-            continue
-        command = ["python", "-m", "gcf_cli", "eval", "--ckpt",
-                   str(RUNS / p.name / "best.pt"), "--split", "test", "--json",
-                   str(test_path(p.name).relative_to(ROOT))]
-        runner.run_logged([command], ROOT / RUNS / p.name / "test.log")
-        runner.say(f"{p.name}: test {_metrics(json.loads(test_path(p.name).read_text()))}")
+        finished[scene] = zoo.Finished(ROOT / RUNS / point.name / "best.pt",
+                                       record["best_epoch"],
+                                       json.loads(test_path(point.name).read_text()),
+                                       record["command"], " ".join(test_command(point)))
+    path, index = zoo.publish(finished, owed)
+    runner.say(f"wrote {path}: {len(finished)} published, owed {owed or 'none'}")
+    return index
+
+
+def replace_block(block: str, text: str) -> None:
+    """Rewrite the page's generated block ``<!-- block --> ... <!-- /block -->``."""
+    page = PAGE.read_text()
+    start, end = f"<!-- {block} -->", f"<!-- /{block} -->"
+    if start not in page or end not in page:
+        raise SystemExit(f"{PAGE}: no block {start} ... {end}")
+    head, rest = page.split(start, 1)
+    PAGE.write_text(f"{head}{start}\n{text}{end}{rest.split(end, 1)[1]}")
 
 
 def summary() -> str:
-    text = "\n".join(table(s) for s in SCENES)
-    if PAGE.is_file():
-        page = PAGE.read_text()
-        start, end = f"<!-- {BLOCK} -->", f"<!-- /{BLOCK} -->"
-        if start in page and end in page:
-            head, rest = page.split(start, 1)
-            PAGE.write_text(f"{head}{start}\n{text}{end}{rest.split(end, 1)[1]}")
+    text = "\n".join(table(s) for s in ZOO_SCENES if rows(s))
+    replace_block(BLOCK, text)
     return text
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", nargs="*", choices=ZOO_SCENES, help="scenes (default: all)")
+    parser.add_argument("--only", nargs="*", choices=ZOO_SCENES, help="scenes (default: the "
+                        "two the recipe is chosen on)")
     parser.add_argument("--no-start-after", metavar="HH:MM", help="UTC time after which no "
                         "run starts (a rerun resumes)")
     parser.add_argument("--summary", action="store_true", help="only write the table")
     parser.add_argument("--test", metavar="SCENE", choices=SCENES,
                         help="read test once for the scene's chosen point and its baseline")
+    parser.add_argument("--pairs", nargs="*", choices=ZOO_SCENES, metavar="SCENE",
+                        help="GCF and Base on the chosen recipe, 3 seeds each, test read once")
+    parser.add_argument("--zoo", action="store_true", help="train the chosen recipe on every "
+                        "held-out scene, read each test once, publish models/zoo/")
     args = parser.parse_args()
+    scenes = args.only or (ZOO_SCENES if args.zoo else SCENES)
     if args.test:
         read_test(args.test)
+    elif args.zoo:
+        run(lambda: [zoo_point(s) for s in scenes], args.no_start_after)
+        publish_zoo()
+    elif args.pairs:
+        run(lambda: [p for s in args.pairs for p in pair_points(s)], args.no_start_after)
+        for point in (p for s in args.pairs for p in pair_points(s)):
+            read_test_once(point)
+        print("\n".join(pairs_table(s) for s in args.pairs))
     elif not args.summary:
-        run(args.only or list(SCENES), args.no_start_after)
+        run(lambda: [p for s in scenes for p in plan(s)], args.no_start_after)
     print(summary())
 
 

@@ -83,8 +83,8 @@ class SmallSet(NamedTuple):
 
 HIGHWAY = str(checkpoint_path("highway").relative_to(ROOT))
 SETS = {
-    "vehicles": SmallSet("vehicles", "synth", "finetune-highway", HIGHWAY, []),
-    "weave": SmallSet("weave", "synth", "finetune-highway", HIGHWAY, []),
+    "vehicles": SmallSet("vehicles", "highway-large", "finetune-highway", HIGHWAY, []),
+    "weave": SmallSet("weave", "highway-large", "finetune-highway", HIGHWAY, []),
     # Not the run's best.pt, which appears with its first epoch: the zoo publishes finished runs.
     "pedestrians": SmallSet("pedestrians", "zara1", "finetune-pedestrian",
                             "models/zoo/zara1-gcf-s0.pt", []),

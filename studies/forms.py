@@ -20,6 +20,7 @@ import torch
 
 from studies import runner
 from gcf_train.distributed import native_bf16
+from studies.accuracy_plan import PRESETS
 from studies.runner import ROOT
 
 RESULTS = runner.RESULTS / "forms"
@@ -67,7 +68,7 @@ def command(run: FormRun) -> list[str]:
     overrides = BUDGET[run.data] + RECIPE + [
         f"model.mae_attention={run.mae}", f"model.hid_context_norm={run.hid}",
         f"train.precision={run.precision}", "train.threads=1"]
-    return ["python", "-m", "gcf_cli", "train", "--config", run.data,
+    return ["python", "-m", "gcf_cli", "train", "--config", PRESETS.get(run.data, run.data),
             "--variant", "gcf", "--out", str(RUNS / run.name), "--resume",
             "--no-progress"] + [a for o in overrides for a in ("--set", o)]
 

@@ -166,35 +166,6 @@ def test_plan_covers_every_variant_and_scene_with_repo_relative_commands():
         assert train[train.index("--config") + 1] in preset_names()
 
 
-def test_zoo_publishes_checkpoints_with_their_sha256_and_test_metrics(tmp_path, monkeypatch):
-    import hashlib
-    import json
-
-    results = accuracy_results
-
-    monkeypatch.setattr(results, "PER_RUN", tmp_path / "records")
-    monkeypatch.setattr(results, "ZOO", tmp_path / "zoo")
-    run = tmp_path / "runs" / "zara1-gcf-s0"
-    run.mkdir(parents=True)
-    (run / "best.pt").write_bytes(b"weights")
-    results.write_run("zara1-gcf-s0", {**fake_run("zara1", "gcf", 0, 0.2, 0.4),
-                                       "command": "python -m gcf_train train ..."})
-    path, index = results.publish_zoo(lambda name: tmp_path / "runs" / name,
-                                      ["zara1-gcf-s0", "hotel-gcf-s0"])
-    zoo = json.loads(path.read_text())
-    # an unfinished run is listed as owed, and its checkpoint is not copied
-    assert zoo == index and zoo["missing"] == ["hotel-gcf-s0"]
-    assert list(zoo["models"]) == ["zara1-gcf-s0"]
-    assert not (tmp_path / "zoo" / "hotel-gcf-s0.pt").exists()
-    entry = zoo["models"]["zara1-gcf-s0"]
-    assert entry["sha256"] == hashlib.sha256(b"weights").hexdigest() and entry["bytes"] == 7
-    assert entry["test"]["minFDE"] == 0.4 and entry["cv"]["minFDE"] == 2.0
-    assert (tmp_path / "zoo" / "zara1-gcf-s0.pt").read_bytes() == b"weights"
-    table = accuracy_report.zoo_table(zoo)
-    assert entry["sha256"] in table and "0.200 / 0.400" in table
-    assert "Not trained yet: hotel" in table
-
-
 def test_the_study_readme_carries_the_tables_of_the_committed_records(accuracy):
     """A record committed without rerunning `python -m studies.accuracy --summary` fails here."""
     runs = accuracy_results.load_runs()

@@ -16,7 +16,7 @@ def finetune(tmp_path, monkeypatch):
     """The study module, its paths and sets pointed at a temporary folder."""
     monkeypatch.setattr(study, "ROOT", tmp_path)
     monkeypatch.setattr(study, "RESULTS", tmp_path / "results")
-    small = study.SmallSet("tiny", "synth", "finetune-highway", "pretrained.pt", [])
+    small = study.SmallSet("tiny", "highway-large", "finetune-highway", "pretrained.pt", [])
     monkeypatch.setattr(study, "SETS", {"tiny": small})
     (tmp_path / "results").mkdir()
     (tmp_path / "pretrained.pt").write_bytes(b"v1")
@@ -97,7 +97,7 @@ def test_scratch_arms_differ_only_in_the_stopping_rule(fake_files):
 
 def test_warm_starts_take_the_pretrained_models_shape(fake_files, monkeypatch):
     monkeypatch.setattr(fake_files, "fit_pretrained", lambda preset, checkpoint: (
-        ["model.d_model=64"] if preset == "synth" else []))
+        ["model.d_model=64"] if preset == "highway-large" else []))
     small = fake_files.SETS["tiny"]
     tuned, init, scratch = (fake_files.commands(small, arm)[0]
                             for arm in ("finetune", "init", "scratch"))

@@ -1,58 +1,61 @@
-"""models/zoo/: the published leave-one-scene-out checkpoints are the files that zoo.json names."""
+"""models/zoo/: the published leave-one-scene-out checkpoints are the files that zoo.json names,
+each the chosen recipe with its scene held out."""
 from __future__ import annotations
 
 import hashlib
-import json
-import re
 from pathlib import Path
 
 import pytest
 
-from studies import accuracy_results
+from studies import zoo
 
-ZOO = Path(__file__).resolve().parents[2] / "models" / "zoo"
-INDEX = json.loads((ZOO / "zoo.json").read_text())
+INDEX = zoo.load()
 
 
-@pytest.mark.parametrize("name", sorted(INDEX["models"]))
-def test_published_checkpoint_matches_its_index_entry(name):
+@pytest.mark.parametrize("scene", sorted(INDEX["models"]))
+def test_published_checkpoint_matches_its_index_entry(scene):
     from gcf_train.checkpoint import load_checkpoint
+    from gcf_train.config import load_config
 
-    entry, path = INDEX["models"][name], ZOO / f"{name}.pt"
+    entry, path = INDEX["models"][scene], zoo.ZOO / f"{scene}.pt"
     data = path.read_bytes()
     assert (hashlib.sha256(data).hexdigest(), len(data)) == (entry["sha256"], entry["bytes"])
-    ckpt = load_checkpoint(path)
-    scene = name.split("-")[0]
-    assert ckpt.config.data.held_out_scene == scene and ckpt.config.model.variant == "gcf"
-    # the preset by name, or (records before presets shipped with the package) by its old path
-    assert re.search(rf"--config (configs/)?{scene}(\.toml)? ", entry["command"])
+    config = load_checkpoint(path).config
+    preset = load_config(f"{scene}-edge")
+    assert config.data.held_out_scene == scene and config.model.variant == "gcf"
+    assert (config.model, config.train.mode_bank) == (preset.model, preset.train.mode_bank)
+    assert f"--config {scene}-edge " in entry["command"]
 
 
 def test_every_scene_is_published_or_owed():
     from gcf_train.data.eth_ucy import SCENES
 
     assert set(INDEX["models"]).isdisjoint(INDEX["missing"])
-    assert set(INDEX["models"]) | set(INDEX["missing"]) == {f"{s}-gcf-s0" for s in SCENES}
-    assert {p.stem for p in ZOO.glob("*.pt")} == set(INDEX["models"])
+    assert set(INDEX["models"]) | set(INDEX["missing"]) == set(SCENES)
+    assert {p.stem for p in zoo.ZOO.glob("*.pt")} == set(INDEX["models"])
 
 
-def test_publishing_on_a_fresh_clone_keeps_what_is_published(tmp_path, monkeypatch):
-    """runs/ is not committed: a finished record whose run folder is gone keeps its zoo file."""
-    monkeypatch.setattr(accuracy_results, "PER_RUN", tmp_path / "records")
-    monkeypatch.setattr(accuracy_results, "ZOO", tmp_path / "zoo")
-    record = {"variant": "gcf", "best_epoch": 3, "command": "c",
-              "test": {"gcf": {"minFDE": 0.4}, "cv": {"minFDE": 1.0}}}
-    for name in ("eth-gcf-s0", "hotel-gcf-s0"):
-        accuracy_results.write_run(name, record)
+def finished(checkpoint: Path) -> zoo.Finished:
+    return zoo.Finished(checkpoint, 3, {"gcf": {"minFDE": 0.4}, "cv": {"minFDE": 1.0}}, "c", "t")
+
+
+def test_publishing_copies_keeps_what_a_fresh_clone_has_and_drops_the_unnamed(tmp_path,
+                                                                               monkeypatch):
+    """runs/ is not committed: a finished model whose run folder is gone keeps its zoo file; a
+    file the index does not name goes."""
+    monkeypatch.setattr(zoo, "ZOO", tmp_path / "zoo")
     (tmp_path / "zoo").mkdir()
-    (tmp_path / "zoo" / "eth-gcf-s0.pt").write_bytes(b"published")
-    (tmp_path / "runs" / "hotel-gcf-s0").mkdir(parents=True)
-    (tmp_path / "runs" / "hotel-gcf-s0" / "best.pt").write_bytes(b"fresh")
-    _, index = accuracy_results.publish_zoo(lambda name: tmp_path / "runs" / name,
-                                            ["eth-gcf-s0", "hotel-gcf-s0", "univ-gcf-s0"])
-    assert index["missing"] == ["univ-gcf-s0"]
-    assert index["models"]["eth-gcf-s0"]["sha256"] == hashlib.sha256(b"published").hexdigest()
-    assert (tmp_path / "zoo" / "hotel-gcf-s0.pt").read_bytes() == b"fresh"
-    (tmp_path / "zoo" / "eth-gcf-s0.pt").unlink()
-    with pytest.raises(SystemExit, match="eth-gcf-s0"):
-        accuracy_results.publish_zoo(lambda name: tmp_path / "runs" / name, ["eth-gcf-s0"])
+    (tmp_path / "zoo" / "eth.pt").write_bytes(b"published")
+    (tmp_path / "zoo" / "eth-gcf-s0.pt").write_bytes(b"an older zoo's")
+    (tmp_path / "hotel.pt").write_bytes(b"fresh")
+    path, index = zoo.publish({"eth": finished(tmp_path / "gone.pt"),
+                               "hotel": finished(tmp_path / "hotel.pt")}, ["univ"])
+    assert path == tmp_path / "zoo" / "zoo.json"
+    assert index["missing"] == ["univ"]
+    assert index["models"]["eth"]["sha256"] == hashlib.sha256(b"published").hexdigest()
+    assert index["models"]["hotel"]["test"] == {"minFDE": 0.4}
+    assert (tmp_path / "zoo" / "hotel.pt").read_bytes() == b"fresh"
+    assert sorted(p.name for p in (tmp_path / "zoo").glob("*.pt")) == ["eth.pt", "hotel.pt"]
+    (tmp_path / "zoo" / "eth.pt").unlink()
+    with pytest.raises(SystemExit, match="eth"):
+        zoo.publish({"eth": finished(tmp_path / "gone.pt")}, [])
