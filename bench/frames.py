@@ -24,11 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from gcf_rt.atomic import AtomicFile
+from gcf_rt.grid import to_grid
 from gcf_rt.online import OnlinePredictor
 from gcf_rt.predictor import Predictor
 from gcf_rt.registry import registered
 from gcf_rt.scene import build_scenes
-from gcf_rt.tracks import read_tracks_csv, table_from_arrays, to_grid
+from gcf_rt.track_csv import read_tracks_csv
+from gcf_rt.tracks import table_from_arrays
 
 from bench.scenes import traffic_frames
 from bench.timing import CPP_BENCH, ROOT, machine_info, pin_to_two_cores

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from gcf_rt import Predictor
+from gcf_rt.grid import resample
 from gcf_rt.registry import registered
 from gcf_rt.scene import build_scenes
-from gcf_rt.tracks import resample
 from gcf_train.checkpoint import load_checkpoint
 from gcf_train.data.sources import recordings
 from gcf_train.metrics import MinADE, MinFDE, results, update_all

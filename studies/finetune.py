@@ -54,6 +54,7 @@ class Arm(NamedTuple):
     warm_start: bool  # train with --init from the pretrained checkpoint
     overrides: list[str]  # beyond the preset's recipe
     tuning: bool = False  # the set's fine-tuning preset instead of its training preset
+    rehearsal: bool = False  # the set's rehearsal file (pretraining scenario) joins training
 
     @property
     def uses_pretrained(self) -> bool:
@@ -63,13 +64,22 @@ class Arm(NamedTuple):
 # Patience in epochs alone: the rule before train.patience_steps existed, which "scratch" keeps
 # measuring and the older warm starts keep.
 EPOCH_PATIENCE = "train.patience_steps=0"
+FREEZE_ENCODING = 'train.freeze=["mode_embedding", "prescorer", "encoder", "neighbor_embedding"]'
 ARMS = {"pretrained": Arm(False, False, []), "scratch": Arm(True, False, [EPOCH_PATIENCE]),
         # the preset's rule: patience stretched to train.patience_steps optimizer steps
         "scratch-steps": Arm(True, False, []),
         "finetune": Arm(True, True, [], tuning=True),
         "init": Arm(True, True, [EPOCH_PATIENCE]),
         # a tenth of the preset's rate: small data moves a good start less far
-        "init-lr-1e-4": Arm(True, True, ["train.lr=1e-4", EPOCH_PATIENCE])}
+        "init-lr-1e-4": Arm(True, True, ["train.lr=1e-4", EPOCH_PATIENCE]),
+        # Guards against a fine-tuning set unlike where the model runs (the "shifted" set):
+        # the layers before the decoder held as pretrained; L2-SP at two strengths; the
+        # pretraining scenario mixed back in (rehearsal: a file as long as the set's own).
+        "finetune-freeze": Arm(True, True, [FREEZE_ENCODING], tuning=True),
+        "finetune-l2sp-1": Arm(True, True, ["train.l2sp_weight=1.0"], tuning=True),
+        "finetune-l2sp-10": Arm(True, True, ["train.l2sp_weight=10.0"], tuning=True),
+        "finetune-rehearsal": Arm(True, True, [], tuning=True, rehearsal=True)}
+GUARDS = ("finetune-freeze", "finetune-l2sp-1", "finetune-l2sp-10", "finetune-rehearsal")
 
 
 class SmallSet(NamedTuple):
@@ -79,6 +89,7 @@ class SmallSet(NamedTuple):
     # checkpoint of the pretrained arm and of --init, relative to ROOT; it exists once final
     pretrained: str
     overrides: list[str]  # beyond the data files
+    arms: tuple[str, ...] = tuple(a for a in ARMS if a not in GUARDS)
 
 
 HIGHWAY = str(checkpoint_path("highway").relative_to(ROOT))
@@ -88,7 +99,15 @@ SETS = {
     # Not the run's best.pt, which appears with its first epoch: the zoo publishes finished runs.
     "pedestrians": SmallSet("pedestrians", "zara1", "finetune-pedestrian",
                             "models/zoo/zara1-gcf-s0.pt", []),
+    # A fleet's case: fine-tuned and validated where its data came from (weave, as `weave`),
+    # run elsewhere. The guards are chosen on a validation from a third layout (diverge) and
+    # tested once on a fourth (merge), all as a tracker delivers them.
+    "shifted": SmallSet("shifted", "highway-large", "finetune-highway", HIGHWAY, [],
+                        ("pretrained", "finetune", *GUARDS)),
 }
+SHIFTED = {"train": ("weave", 12, 300.0), "val": ("weave", 112, 90.0),
+           "val-shifted": ("diverge", 113, 90.0), "test": ("merge", 213, 240.0),
+           "rehearsal": ("mixed", 14, 300.0)}
 VEHICLE_SEEDS = {"train": (11, 180.0), "val": (111, 120.0), "test": (211, 600.0)}
 WEAVE_SEEDS = {"train": (12, 300.0), "val": (112, 90.0), "test": (212, 240.0)}
 PEDESTRIAN_CUTS = {"train": (0.0, 0.10), "val": (0.10, 0.15), "test": (0.15, 1.0)}
@@ -101,7 +120,8 @@ TRACKER = synth.Degradation(noise_m=0.2, drop_rate=0.05, gap_per_s=0.02, gap_s=(
 def data_files(small: SmallSet) -> dict[str, Path]:
     """The set's train/val/test CSVs under RUNS (relative to ROOT), written on first use."""
     folder = RUNS / "data" / small.name
-    files = {split: folder / f"{split}.csv" for split in ("train", "val", "test")}
+    files = {split: folder / f"{split}.csv"
+             for split in (SHIFTED if small.name == "shifted" else ("train", "val", "test"))}
     if not all((ROOT / f).is_file() for f in files.values()):
         (ROOT / folder).mkdir(parents=True, exist_ok=True)
         WRITERS[small.name]({split: ROOT / f for split, f in files.items()})
@@ -136,8 +156,16 @@ def _write_pedestrians(files: dict[str, Path]) -> None:
         synth.write_tracks_csv(part, files[split])
 
 
+def _write_shifted(files: dict[str, Path]) -> None:
+    for split, (scenario, seed, duration) in SHIFTED.items():
+        clean = synth.simulate(scenario, seed, duration)
+        # the rehearsal file is the pretraining data as it was: clean
+        synth.write_tracks_csv(clean if split == "rehearsal" else
+                               synth.degrade(clean, TRACKER, seed), files[split])
+
+
 WRITERS = {"vehicles": _write_vehicles, "weave": _write_weave,
-           "pedestrians": _write_pedestrians}
+           "pedestrians": _write_pedestrians, "shifted": _write_shifted}
 
 
 def commands(small: SmallSet, arm: str) -> list[list[str]]:
@@ -147,14 +175,17 @@ def commands(small: SmallSet, arm: str) -> list[list[str]]:
     run_dir = RUNS / f"{small.name}-{arm}"
     recipe = ARMS[arm]
     ckpt = str(run_dir / "best.pt") if recipe.trains else small.pretrained
-    evaluate = ["python", "-m", "gcf_cli", "eval", "--ckpt", ckpt, "--data",
-                str(files["test"]), "--json", str(run_dir / "test.json")]
+    evaluate = [["python", "-m", "gcf_cli", "eval", "--ckpt", ckpt, "--data",
+                 str(files[split]), "--json", str(run_dir / f"{split}.json")]
+                for split in ("val-shifted", "test") if split in files]
     if not recipe.trains:
-        return [evaluate]
+        return evaluate
     preset = small.tuning_preset if recipe.tuning else small.preset
     shape = fit_pretrained(preset, ROOT / small.pretrained) if recipe.warm_start else []
+    train_files = [files["train"], *([files["rehearsal"]] if recipe.rehearsal else [])]
     sets = ["data.source=csv", f"data.name={small.name}",
-            f"data.train_files=[\"{files['train']}\"]", f"data.val_files=[\"{files['val']}\"]",
+            f"data.train_files={json.dumps([str(f) for f in train_files])}",
+            f"data.val_files=[\"{files['val']}\"]",
             f"data.test_files=[\"{files['test']}\"]", *small.overrides, *recipe.overrides,
             *shape, "train.threads=1"]  # two arms train side by side on 2 cores
     train = ["python", "-m", "gcf_cli", "train", "--config", preset,
@@ -162,7 +193,7 @@ def commands(small: SmallSet, arm: str) -> list[list[str]]:
              *[a for o in sets for a in ("--set", o)]]
     if recipe.warm_start:
         train += ["--init", small.pretrained]
-    return [train, evaluate]
+    return [train, *evaluate]
 
 
 def fit_pretrained(preset: str, checkpoint: Path) -> list[str]:
@@ -209,6 +240,8 @@ def run_arm(job: tuple[str, str]) -> str:
     test = json.loads((run_dir / "test.json").read_text())
     record = {"set": name, "arm": arm, "commands": [" ".join(c) for c in cmds],
               "wall_s": wall, "test": test, **training_facts(run_dir)}
+    if (run_dir / "val-shifted.json").is_file():
+        record["val_shifted"] = json.loads((run_dir / "val-shifted.json").read_text())
     if start is not None:
         record["pretrained_sha256"] = start
     runner.write_record(record_path(name, arm), record)
@@ -235,7 +268,7 @@ def training_facts(run_dir: Path) -> dict:
 
 def records(name: str) -> dict[str, dict]:
     """The set's finished arms, in the order of ARMS."""
-    return {arm: json.loads(record_path(name, arm).read_text()) for arm in ARMS
+    return {arm: json.loads(record_path(name, arm).read_text()) for arm in SETS[name].arms
             if record_path(name, arm).is_file()}
 
 
@@ -257,7 +290,7 @@ def best_val(r: dict) -> str:
 def summary() -> str:
     rows = ["| small set | arm | epochs run | best epoch | val minFDE | test minADE | test minFDE "
             "| CV minADE | CV minFDE | test scenes |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for name in SETS:
+    for name in (n for n in SETS if n != "shifted"):
         done = records(name)
         tuned = next((r["pretrained_val"] for r in done.values() if "pretrained_val" in r), None)
         for arm, r in done.items():
@@ -270,6 +303,23 @@ def summary() -> str:
             rows.append(f"| {name} | {label} | {stopped(r)} | {r.get('best_epoch', '-')} | "
                         f"{val} | {m['minADE']:.3f} | {m['minFDE']:.3f} | {cv['minADE']:.3f} | "
                         f"{cv['minFDE']:.3f} | {test['samples']} |")
+    return "\n".join(rows)
+
+
+def shifted_summary() -> str:
+    """The shifted set: each arm on the set's own validation (weave), on a validation from
+    another layout (diverge, which chooses the guard) and on the test from a third (merge)."""
+    rows = ["| arm | epochs run | best epoch | val minFDE (weave) | shifted val minFDE (diverge) "
+            "| shifted test minADE / minFDE (merge) | test scenes |",
+            "|---|---|---|---|---|---|---|"]
+    done = records("shifted")
+    tuned = next((r["pretrained_val"] for r in done.values() if "pretrained_val" in r), None)
+    for arm, r in done.items():
+        test, shifted = r["test"]["gcf"], r["val_shifted"]["gcf"]
+        val = f"{tuned['minFDE']:.3f}" if arm == "pretrained" and tuned else best_val(r)
+        rows.append(f"| {arm} | {stopped(r)} | {r.get('best_epoch', '-')} | {val} | "
+                    f"{shifted['minFDE']:.3f} | {test['minADE']:.3f} / {test['minFDE']:.3f} | "
+                    f"{r['test']['samples']} |")
     return "\n".join(rows)
 
 
@@ -316,14 +366,15 @@ def main() -> None:
     if not args.summary:
         RESULTS.mkdir(parents=True, exist_ok=True)
         # Training from scratch needs no pretrained model, so it runs while that one trains.
-        waiting = [(name, arm) for name in args.sets for arm in ARMS
+        waiting = [(name, arm) for name in args.sets for arm in SETS[name].arms
                    if ARMS[arm].uses_pretrained and not (ROOT / SETS[name].pretrained).is_file()]
-        todo = [(name, arm) for name in args.sets for arm in ARMS
+        todo = [(name, arm) for name in args.sets for arm in SETS[name].arms
                 if (name, arm) not in waiting and not is_current(name, arm)]
         runner.run_all(todo, run_arm, args.workers)
         for name in args.sets:
             plot_curves(name)
     print(summary())
+    print(shifted_summary())
     if not args.summary and waiting:
         missing = sorted({SETS[name].pretrained for name, _ in waiting})
         raise SystemExit(f"not run: {', '.join(f'{n}-{a}' for n, a in waiting)}: their pretrained "

@@ -8,7 +8,7 @@ import re
 from dataclasses import fields
 from pathlib import Path
 
-from gcf_rt import contract, tracks
+from gcf_rt import contract, grid
 from gcf_rt.contract import ModelMetadata
 from gcf_rt.tracks import ColumnMap
 from gcf_rt.normalize import CONVENTION, CONVENTION_VERSION, STATIONARY_EPS
@@ -72,7 +72,7 @@ def test_frame_convention_and_grid():
     assert _constant(header, "kConvention") == CONVENTION
     assert int(_constant(header, "kConventionVersion")) == CONVENTION_VERSION
     assert float(_constant(header, "kStationaryEps")) == STATIONARY_EPS
-    assert float(_constant(header, "kGapTolerance")) == tracks.GAP_TOLERANCE
+    assert float(_constant(header, "kGapTolerance")) == grid.GAP_TOLERANCE
 
 
 def test_column_and_spec_defaults():

@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 from gcf_rt.errors import GcfError
+from gcf_rt.grid import resample
 from gcf_rt.scene import build_scenes, normalize
 from gcf_rt.spec import SceneSpec
-from gcf_rt.tracks import resample, table_from_arrays
+from gcf_rt.tracks import table_from_arrays
 
 SPEC = SceneSpec(n_max=4, radius=5.0)
 

@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcf_rt.tracks import TrackTable, read_tracks_csv, resample
+from gcf_rt.grid import resample
+from gcf_rt.track_csv import read_tracks_csv
+from gcf_rt.tracks import TrackTable
 from gcf_train.data.synth import (SCENARIOS, Degradation, degrade, simulate,
                                   write_tracks_csv)
 

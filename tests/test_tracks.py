@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 from gcf_rt.errors import GcfError
-from gcf_rt.tracks import ColumnMap, read_tracks_csv, resample, table_from_arrays
+from gcf_rt.grid import resample
+from gcf_rt.track_csv import read_tracks_csv
+from gcf_rt.tracks import ColumnMap, table_from_arrays
 
 
 def write(tmp_path, text: str, name: str = "tracks.csv"):

@@ -86,7 +86,7 @@ void SceneSpec::validate() const {
     }
 }
 
-// ---- tracks.py ---------------------------------------------------------------------------------
+// ---- tracks.py and grid.py ---------------------------------------------------------------------
 
 StepRange grid_steps(double t_first, double t_last, double dt, double time_origin) {
     const double first = (t_first - time_origin) / dt, last = (t_last - time_origin) / dt;

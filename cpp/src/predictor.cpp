@@ -58,7 +58,7 @@ bool all_finite(const float* values, std::size_t n) {
 }
 
 // A top-k of a softmax sums to at most 1; float32 rounding stays far below this slack
-// (finite.DISTRIBUTION_SLACK).
+// (predictor.DISTRIBUTION_SLACK).
 constexpr double kDistributionSlack = 1e-3;
 
 // Each in [0, 1], summing to at most 1, the first above 0 (renormalising divides by the sum).

@@ -237,9 +237,9 @@ double number_cell(const Row& row, std::size_t column, const std::string& source
     return *value;
 }
 
-// ---- Missing columns: the hint of tracks._require_columns ---------------------------------------
+// ---- Missing columns: the hint of track_csv._require_columns ------------------------------------
 
-// The names trackers and data sets commonly give each column (tracks.COLUMN_SYNONYMS).
+// The names trackers and data sets commonly give each column (track_csv.COLUMN_SYNONYMS).
 const std::vector<std::string> kColumnSynonyms[4] = {
     {"t", "time", "timestamp", "stamp", "frame", "frame_id"},
     {"agent_id", "id", "agent", "track_id", "object_id", "ped_id", "vehicle_id"},

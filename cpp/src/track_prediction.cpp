@@ -50,7 +50,7 @@ std::size_t block_scenes(const Predictor& predictor) {
     return std::max<std::size_t>(1, std::min(max_batch, kBlockBytes / per_scene));
 }
 
-// Scenes predicted in one call (tracks.SceneBlock): every target of consecutive steps, or a
+// Scenes predicted in one call (grid.SceneBlock): every target of consecutive steps, or a
 // slice of the targets of one crowded step, each with all of its step's candidates.
 class Block {
 public:
@@ -125,7 +125,7 @@ std::vector<std::int64_t> predict_tracks(const Predictor& predictor, const Track
         block.predict(predictor, grid, k, out);
         on_block(out);
     };
-    // tracks.step_blocks: steps grouped by their running scene count; a step of more than
+    // grid.step_blocks: steps grouped by their running scene count; a step of more than
     // `limit` scenes ends the group and is split by agent, and the count starts again after it.
     std::size_t scenes_before = 0, block_id = 0;
     for (const std::int64_t step : steps) {

@@ -322,7 +322,7 @@ TEST(predict_tracks_streams_blocks_of_max_batch) {
         last_step = block.step.back();
     }
     CHECK(row == large[0].predictions.size());
-    // A step with more scenes than a block holds is split by agent (tracks.step_blocks).
+    // A step with more scenes than a block holds is split by agent (grid.step_blocks).
     std::vector<TrackBlock> sliced;
     run(4, sliced);
     row = 0;

@@ -21,7 +21,8 @@ import numpy as np
 from gcf_rt import OnlinePredictor, Predictor
 from gcf_rt.online import FrameBudget
 from gcf_rt.output import format_number
-from gcf_rt.tracks import TrackTable, read_tracks_csv
+from gcf_rt.track_csv import read_tracks_csv
+from gcf_rt.tracks import TrackTable
 
 # name, window (seconds, inclusive), top_k, max_agents, ego (x, y): the first answers of a
 # plain stream (agents reaching a full history), and a capped one in the sample's busy part.

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from gcf_rt import GcfError, OnlinePredictor, TrackTable, build_scenes, resample, table_from_arrays
+from gcf_rt.grid import to_grid
 from gcf_rt.online import FrameBudget, constant_velocity
 from gcf_rt.results import SOURCE_CONSTANT_VELOCITY, SOURCE_MODEL
-from gcf_rt.tracks import to_grid
 
 from rt_strategies import track_tables
 

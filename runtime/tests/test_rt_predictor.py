@@ -311,7 +311,7 @@ def test_a_crowd_too_big_for_a_block_is_predicted_a_slice_of_agents_at_a_time(
     """Blocks bounded by memory, not by the crowd: one step split by agent gives the numbers and
     the order of the whole step."""
     import gcf_rt.predictor as predictor_module
-    from gcf_rt.tracks import step_blocks
+    from gcf_rt.grid import step_blocks
 
     whole = predictor.predict_tracks(sample_window).prediction
     spec = predictor.metadata.spec

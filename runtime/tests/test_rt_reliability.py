@@ -15,10 +15,11 @@ import gcf_rt.scene as scene_module
 from gcf_rt import GcfError, OnlinePredictor, Predictor, read_tracks_csv, table_from_arrays
 from gcf_rt.contract import ModelMetadata
 from gcf_rt.errors import one_line
+from gcf_rt.grid import prediction_time, resample
 from gcf_rt.output import PredictionWriter, write_prediction
 from gcf_rt.scene import select_neighbors
 from gcf_rt.spec import SceneSpec
-from gcf_rt.tracks import MAX_TIME_S, prediction_time, resample
+from gcf_rt.tracks import MAX_TIME_S
 
 from rt_helpers import copy_with_metadata, invoke_cli, model_props, run_cli
 

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from gcf_rt.registry import REGISTRY, RESEARCH_PACKAGE, SUFFIXES
+
 RUNTIME = Path(__file__).resolve().parents[1]
 
 
@@ -31,7 +33,8 @@ def metadata(wheel: zipfile.ZipFile) -> email.message.Message:
 def test_the_runtime_wheel_holds_only_mit_models(tmp_path):
     wheel = build_wheel(RUNTIME, tmp_path)
     models = sorted(Path(n).name for n in wheel.namelist() if n.endswith(".onnx"))
-    assert models and all(name.startswith("highway") for name in models), models
+    assert models == sorted(f"{entry.name}{suffix}" for entry in REGISTRY
+                            if entry.package == "gcf_rt" for suffix in SUFFIXES.values())
     assert not [n for n in wheel.namelist() if "pedestrian" in n or "MODEL_LICENSES" in n]
     assert metadata(wheel)["License-Expression"] == "MIT"
 
@@ -39,9 +42,8 @@ def test_the_runtime_wheel_holds_only_mit_models(tmp_path):
 def test_the_research_wheel_holds_the_pedestrian_models_at_the_runtimes_version(tmp_path):
     wheel = build_wheel(RUNTIME / "research", tmp_path)
     models = sorted(Path(n).name for n in wheel.namelist() if n.endswith(".onnx"))
-    assert models == ["pedestrian-large.attn.onnx", "pedestrian-large.int8.onnx",
-                      "pedestrian-large.onnx", "pedestrian.attn.onnx", "pedestrian.int8.onnx",
-                      "pedestrian.onnx"]
+    assert models == sorted(f"{entry.name}{suffix}" for entry in REGISTRY
+                            if entry.package == RESEARCH_PACKAGE for suffix in SUFFIXES.values())
     meta = metadata(wheel)
     version = (RUNTIME / "src" / "gcf_rt" / "VERSION").read_text().strip()
     assert meta["Version"] == version

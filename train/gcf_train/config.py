@@ -211,6 +211,13 @@ class TrainConfig:
     mode_smoothing_ends: str = "padded"
     mode_segments: list[float] = field(default_factory=list)
     kmeans_seed: int = 0
+    # Fine-tuning guards, for a warm start (--init) on a small set that may not be where the
+    # model is used. l2sp_weight: alpha of L2-SP (Li et al., ICML 2018), a pull of every weight
+    # towards its pretrained value, alpha/2 * sum (w - w0)^2 added to each batch's loss (0: none).
+    # freeze: top-level modules whose weights stay as pretrained ("mode_embedding", "prescorer",
+    # "encoder", "neighbor_embedding", "decoder", "classifier", "regressor").
+    l2sp_weight: float = 0.0
+    freeze: list[str] = field(default_factory=list)
     seed: int = 0
     threads: int = 2
     # bf16 autocast for the forward pass on CPU (AMX) or GPU; weights and optimizer stay fp32.
@@ -239,6 +246,7 @@ class TrainConfig:
                   "patience": self.patience >= 0, "patience_steps": self.patience_steps >= 0,
                   "min_epochs": self.min_epochs >= 0,
                   "scale_aug": 0 <= self.scale_aug < 1,
+                  "l2sp_weight": self.l2sp_weight >= 0,
                   "threads": self.threads >= 1,
                   # an even window has no centre, so it would shift the smoothed path in time
                   "mode_smoothing": self.mode_smoothing >= 1 and self.mode_smoothing % 2 == 1,

@@ -23,6 +23,7 @@ from gcf_rt.normalize import TargetFrame
 from gcf_rt.atomic import AtomicFile
 from gcf_rt.scene import Scenes, normalize
 from gcf_train import distributed as dist
+from gcf_train import finetune_guards
 from gcf_train.checkpoint import load_checkpoint, save_checkpoint
 from gcf_train.config import RunConfig, TrainConfig, with_updates
 from gcf_train.data.sources import load_split
@@ -229,7 +230,7 @@ def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
 
 
 def _train_epoch(model, state: RunState, objective, distiller: DistillationLoss | None,
-                 data: Scenes, config: RunConfig, epoch: int, sampler: dist.EpochSampler,
+                 penalty: finetune_guards.L2SP | None, data: Scenes, config: RunConfig, epoch: int, sampler: dist.EpochSampler,
                  world: dist.World, device: torch.device,
                  on_batch: Callable[[int, float], None]) -> dict[str, float]:
     model.train()
@@ -260,6 +261,8 @@ def _train_epoch(model, state: RunState, objective, distiller: DistillationLoss 
                 parts = objective(trajectory.float(), scores.float(), future, distances)
                 if distiller is not None:
                     parts["loss"] = parts["loss"] + taught["distill"].float()
+                if penalty is not None:  # once per batch: the passes' shares sum to one
+                    parts["loss"] = parts["loss"] + penalty()
                 # DDP averages gradients over ranks; weighting each pass by its share of the
                 # global batch makes the sum the gradient of the global batch's mean loss, even
                 # when the shards differ by one scene.
@@ -326,6 +329,7 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
                    None if distiller is None else distiller.teacher)
     if init is not None and state.start_epoch == 0:  # a resumed warm start has its score
         _score_pretrained(state, val_scenes, config, init, out_dir, world)
+    penalty = finetune_guards.apply(config.train, state.core, init)
     model = dist.wrap(world, state.core, device)
     objective = GcfObjective(config.loss)
     n_train, epochs = len(train_scenes), config.train.epochs
@@ -355,8 +359,8 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
             torch.manual_seed(config.train.seed * 100003 + epoch + 7919 * world.rank)
             tic = time.perf_counter()
             losses = _train_epoch(
-                model, state, objective, distiller, train_scenes, config, epoch, sampler, world,
-                device,
+                model, state, objective, distiller, penalty, train_scenes, config, epoch,
+                sampler, world, device,
                 lambda n, loss: progress.update(task, advance=n,
                                                 status=f"epoch {epoch + 1} loss {loss:.3f}"))
             train_s = time.perf_counter() - tic

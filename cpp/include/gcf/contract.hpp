@@ -1,7 +1,7 @@
 // The scene contract, in one place, mirroring gcf_rt function by function:
 //   spec.py      -> SceneSpec
-//   tracks.py    -> grid_steps, grid_time(s), is_gap, interpolate_at, TrackTable, table_from_rows,
-//                   resample, prediction_time
+//   tracks.py    -> TrackTable, table_from_rows
+//   grid.py      -> grid_steps, grid_time(s), is_gap, interpolate_at, resample, prediction_time
 //   scene.py     -> mean_distance, select_neighbors, scene_steps/scenes_at (build_scenes), assemble
 //   normalize.py -> TargetFrame
 //   heading.py   -> last_motion_heading, path_headings
@@ -38,7 +38,7 @@ struct SceneSpec {
     int neighbor_slots() const { return target_as_neighbor ? n_max - 1 : n_max; }
 };
 
-// ---- tracks.py ---------------------------------------------------------------------------------
+// ---- tracks.py and grid.py ---------------------------------------------------------------------
 
 // A sample interval may exceed the model step by this fraction (timestamp jitter) and still be
 // interpolated; anything longer is a gap that splits the track.

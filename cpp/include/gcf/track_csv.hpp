@@ -1,5 +1,5 @@
 // Track files (CSV, TSV or whitespace-separated) into a validated TrackTable, mirroring
-// gcf_rt.tracks.read_tracks_csv, messages included.
+// gcf_rt.track_csv.read_tracks_csv, messages included.
 #pragma once
 
 #include <optional>
@@ -20,8 +20,8 @@ struct ColumnMap {
     static ColumnMap positions() { return {"0", "1", "2", "3"}; }
 };
 
-// The command-line option that names each ColumnMap field, in both CLIs (tracks.COLUMN_OPTIONS):
-// time, agent, x, y.
+// The command-line option that names each ColumnMap field, in both CLIs
+// (track_csv.COLUMN_OPTIONS): time, agent, x, y.
 inline constexpr const char* kColumnOptions[4] = {"--time-col", "--id-col", "--x-col", "--y-col"};
 
 // The delimiters a user names (text_rows.DELIMITERS), by name or as the character itself, ' '

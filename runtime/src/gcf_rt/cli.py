@@ -27,7 +27,8 @@ from gcf_rt.registry import (DEFAULT_MODEL, REGISTRY, RESEARCH_DISTRIBUTION, Lis
                              RegisteredModel, Twin, list_models, model_names, resolve_model)
 from gcf_rt.results import Prediction
 from gcf_rt.text_rows import DELIMITERS, parse_delimiter
-from gcf_rt.tracks import COLUMN_OPTIONS, ColumnMap, TrackTable, read_tracks_csv
+from gcf_rt.track_csv import COLUMN_OPTIONS, read_tracks_csv
+from gcf_rt.tracks import ColumnMap, TrackTable
 
 PROG = "gcf-rt"
 _LISTED_SKIPS = 8  # skipped ids named in the summary line before "..."

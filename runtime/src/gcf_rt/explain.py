@@ -22,11 +22,12 @@ import numpy as np
 from gcf_rt.contract import (ATTENTION_AXES, ATTENTION_PREFIX, CROSS_ENHANCED, CROSS_STANDARD,
                              DECODER, ENCODER, GATE, ModelMetadata)
 from gcf_rt.errors import GcfError
+from gcf_rt.grid import GridTracks, grid_times, prediction_time, resample
 from gcf_rt.atomic import AtomicFile
 from gcf_rt.results import Prediction
 from gcf_rt.scene import Scenes, build_scenes
 from gcf_rt.spec import SceneSpec
-from gcf_rt.tracks import GridTracks, TrackTable, grid_times, prediction_time, resample
+from gcf_rt.tracks import TrackTable
 
 EXPLANATION_JSON = "explanation.json"
 NO_ATTENTION = ("model has no attention outputs; export one with "

@@ -26,12 +26,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gcf_rt.errors import GcfError
+from gcf_rt.grid import GridTracks, grid_spans, grid_times, interpolate_runs, is_gap
 from gcf_rt.heading import path_headings
 from gcf_rt.predictor import Prediction, Predictor
 from gcf_rt.results import SOURCE_CONSTANT_VELOCITY
 from gcf_rt.scene import Scenes, build_scenes, quiet_overflow
-from gcf_rt.tracks import (GridTracks, TrackTable, grid_spans, grid_times, interpolate_runs,
-                           is_gap, table_from_arrays)
+from gcf_rt.tracks import TrackTable, table_from_arrays
 
 # Agents per model run under a deadline: small enough to stop near the deadline, large enough
 # that a run's fixed cost stays small.

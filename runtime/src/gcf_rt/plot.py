@@ -11,9 +11,10 @@ import numpy as np
 
 from gcf_rt.atomic import atomic_path
 from gcf_rt.errors import GcfError
+from gcf_rt.grid import grid_times
 from gcf_rt.output import refuse_overwrite
 from gcf_rt.results import Prediction
-from gcf_rt.tracks import TrackTable, grid_times
+from gcf_rt.tracks import TrackTable
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

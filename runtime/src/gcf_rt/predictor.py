@@ -12,15 +12,16 @@ from gcf_rt.contract import (NEIGHBOR_OBS, OUTPUT_NAMES, TARGET_OBS, check_top_k
                              model_feed)
 from gcf_rt.errors import GcfError, one_line
 from gcf_rt.explain import Explanation, explain
+from gcf_rt.grid import (GridTracks, SceneBlock, prediction_time, resample, short_history_agents,
+                         step_blocks)
 from gcf_rt.heading import path_headings
 from gcf_rt.registry import DEFAULT_MODEL, resolve_model
 from gcf_rt.results import Prediction, Provenance, TensorInfo, TrackPrediction, TrackStream
-from gcf_rt.scene import (Scenes, build_scenes, empty_scenes, normalize, quiet_overflow,
-                          require_distribution, require_finite, scenes_from_arrays)
+from gcf_rt.scene import (Scenes, _where, build_scenes, empty_scenes, normalize, quiet_overflow,
+                          require_finite, scenes_from_arrays)
 from gcf_rt.session import DEFAULT_ARENA, DEFAULT_PROVIDERS, Arena, open_model, run_options
+from gcf_rt.tracks import TrackTable
 from gcf_rt.version import __version__
-from gcf_rt.tracks import (GridTracks, SceneBlock, TrackTable, prediction_time, resample,
-                           short_history_agents, step_blocks)
 
 # Scenes per block and per session run. onnxruntime's arena grows ~0.8 MB per scene of one run,
 # so 64 keeps a run near 50 MB (256 needed 200 MB) at the same throughput; the C++ Options
@@ -29,6 +30,8 @@ DEFAULT_MAX_BATCH = 64
 # The float64 neighbour histories of one block (and their target-frame copies) stay within this:
 # a model of a large N_max predicts a crowd a slice of agents at a time.
 BLOCK_BYTES = 64 << 20
+# A top-k of a softmax sums to at most 1; float32 rounding stays far below this slack.
+DISTRIBUTION_SLACK = 1e-3
 
 
 class Predictor:
@@ -270,3 +273,14 @@ class Predictor:
         probabilities = probabilities[:, :k].astype(np.float64)
         probabilities /= probabilities.sum(axis=1, keepdims=True)
         return inputs.frame.inverse(trajectories[:, :k]), probabilities, modes[:, :k], maps
+
+
+def require_distribution(probabilities: np.ndarray, scenes: Scenes, dt: float) -> None:
+    """Refuse model probabilities [B, K] (finite) that are no top of a distribution: each in
+    [0, 1], summing to at most 1, and not all zero (renormalising them would divide by 0)."""
+    total = probabilities.astype(np.float64).sum(axis=1)
+    bad = ((probabilities < 0) | (probabilities > 1)).any(axis=1)
+    bad |= (total > 1 + DISTRIBUTION_SLACK) | (probabilities[:, 0] <= 0)
+    if bad.any():
+        raise GcfError("model probabilities are not a distribution (each in [0, 1], summing to "
+                       f"at most 1, the first above 0){_where(bad, scenes, dt)}")

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gcf_rt.tracks import grid_times
+from gcf_rt.grid import grid_times
 
 if TYPE_CHECKING:
     import onnxruntime as ort

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcf_rt.errors import GcfError
+from gcf_rt.grid import GridTracks, grid_times, scene_steps
 from gcf_rt.normalize import TargetFrame
 from gcf_rt.spec import SceneSpec
-from gcf_rt.tracks import GridTracks, grid_times, scene_steps
 
 # Target-candidate pairs per block of neighbour selection (about 25 MB of float64 temporaries
 # at T_obs 8): memory is bounded by this and N_max, not by the square of the crowd.
@@ -234,21 +234,6 @@ def require_finite(values: np.ndarray, what: str, scenes: Scenes | None = None,
     bad = ~np.isfinite(values)
     if bad.any():
         raise GcfError(f"{what} are not finite{_where(bad, scenes, dt)}")
-
-
-# A top-k of a softmax sums to at most 1; float32 rounding stays far below this slack.
-DISTRIBUTION_SLACK = 1e-3
-
-
-def require_distribution(probabilities: np.ndarray, scenes: Scenes, dt: float) -> None:
-    """Refuse model probabilities [B, K] (finite) that are no top of a distribution: each in
-    [0, 1], summing to at most 1, and not all zero (renormalising them would divide by 0)."""
-    total = probabilities.astype(np.float64).sum(axis=1)
-    bad = ((probabilities < 0) | (probabilities > 1)).any(axis=1)
-    bad |= (total > 1 + DISTRIBUTION_SLACK) | (probabilities[:, 0] <= 0)
-    if bad.any():
-        raise GcfError("model probabilities are not a distribution (each in [0, 1], summing to "
-                       f"at most 1, the first above 0){_where(bad, scenes, dt)}")
 
 
 def _where(bad: np.ndarray, scenes: Scenes | None, dt: float | None) -> str:

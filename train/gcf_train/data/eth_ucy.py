@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gcf_rt.tracks import ColumnMap
 from gcf_rt.errors import GcfError
-from gcf_rt.tracks import TrackTable, read_tracks_csv, table_from_arrays
+from gcf_rt.track_csv import read_tracks_csv
+from gcf_rt.tracks import ColumnMap, TrackTable, table_from_arrays
 
 SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 # Held-out scene value that trains on every recording's train part and validates on every val part.

@@ -12,9 +12,11 @@ from typing import Callable
 import numpy as np
 
 from gcf_rt.errors import GcfError
+from gcf_rt.grid import resample
 from gcf_rt.scene import Scenes, build_scenes
 from gcf_rt.spec import SceneSpec
-from gcf_rt.tracks import TrackTable, read_tracks_csv, resample
+from gcf_rt.track_csv import read_tracks_csv
+from gcf_rt.tracks import TrackTable
 from gcf_train.config import DataConfig
 from gcf_train.data import cache, eth_ucy
 
