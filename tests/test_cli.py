@@ -84,7 +84,9 @@ def test_the_verdict_names_the_gain_when_tuning_beats_the_pretrained_model(tmp_p
 
     (tmp_path / "pretrained.json").write_text(json.dumps({"val": {"minFDE": 1.21}}))
     assert _against_pretrained(tmp_path, {"minFDE": 1.09}, "highway") == (
-        "fine-tuning beat the pretrained model: validation minFDE 1.090 against 1.210 (-9.9 %)")
+        "fine-tuning beat the pretrained model: validation minFDE 1.090 against 1.210 (-9.9 %); "
+        "that holds for data like the validation files: where the model will run elsewhere "
+        "(another area, sensor or scenario), score both on tracks from there before keeping it")
     assert _against_pretrained(tmp_path, {"minFDE": 1.21}, "highway").startswith(
         "fine-tuning did not beat")  # a tie keeps the model one already has
 

@@ -79,13 +79,14 @@ def test_listing_reads_each_installed_file_metadata():
 def test_a_name_not_installed_lists_and_is_refused_by_name(ghost):
     listed = {row.name: row for row in list_models()}
     assert listed["ghost"].metadata is None and listed["ghost-int8"].metadata is None
-    with pytest.raises(GcfError, match="'ghost' is registered but not installed: .* "
-                                       "pip install gcf-rt-research"):
+    with pytest.raises(GcfError, match="'ghost' is registered but not installed: it ships in "
+                                       "gcf-rt-research .* pip install ./runtime/research"):
         Predictor("ghost")
     done = invoke_cli("models")
     assert done.returncode == 0, done.stderr
     rows = {line.split()[0]: line for line in done.stdout.splitlines()}
-    assert "not installed (pip install gcf-rt-research)" in rows["ghost"]
+    assert "not installed (gcf-rt-research; from a checkout of this project: pip install " \
+        "./runtime/research)" in rows["ghost"]
     assert "not installed" not in rows["highway"]
     paths = invoke_cli("models", "--paths").stdout
     assert "ghost" not in paths

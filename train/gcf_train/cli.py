@@ -63,9 +63,11 @@ def _against_pretrained(out: Path, best: dict[str, float], init: str) -> str:
         return f"no {score}: the pretrained model was not scored on this run's validation split"
     ours, theirs = best["minFDE"], json.loads(score.read_text())["val"]["minFDE"]
     change = f"{(ours - theirs) / theirs * 100:+.1f} %"
-    if ours < theirs:
+    if ours < theirs:  # a gain where the validation files come from, and only there
         return (f"fine-tuning beat the pretrained model: validation minFDE {ours:.3f} against "
-                f"{theirs:.3f} ({change})")
+                f"{theirs:.3f} ({change}); that holds for data like the validation files: "
+                "where the model will run elsewhere (another area, sensor or scenario), score "
+                "both on tracks from there before keeping it")
     return (f"fine-tuning did not beat the pretrained model (validation minFDE {ours:.3f} "
             f"against {theirs:.3f}, {change}): keep {init}, not {out / 'best.pt'}")
 

@@ -23,8 +23,9 @@ from gcf_rt.explain import EXPLANATION_JSON, agent_scene, require_attention, wri
 from gcf_rt.output import PredictionWriter, check_output_path
 from gcf_rt.plausibility import implausibility_warnings
 from gcf_rt.predictor import Predictor
-from gcf_rt.registry import (DEFAULT_MODEL, REGISTRY, RESEARCH_DISTRIBUTION, ListedModel,
-                             RegisteredModel, Twin, list_models, model_names, resolve_model)
+from gcf_rt.registry import (DEFAULT_MODEL, INSTALL_RESEARCH, REGISTRY, RESEARCH_DISTRIBUTION,
+                             ListedModel, RegisteredModel, Twin, list_models, model_names,
+                             resolve_model)
 from gcf_rt.results import Prediction
 from gcf_rt.text_rows import DELIMITERS, parse_delimiter
 from gcf_rt.track_csv import COLUMN_OPTIONS, read_tracks_csv
@@ -359,7 +360,7 @@ _MODEL_COLUMNS = ("name", "agents", "data", "precision", "dt", "horizon", "valid
 def _model_row(listed: ListedModel) -> tuple[str, ...]:
     meta = listed.metadata
     if meta is None:
-        missing = (f"pip install {RESEARCH_DISTRIBUTION}" if listed.path is None
+        missing = (f"{RESEARCH_DISTRIBUTION}; {INSTALL_RESEARCH}" if listed.path is None
                    else listed.path.name)
         return (listed.name, f"not installed ({missing})")
     metrics = " ".join(f"{key} {value:.3f}" for key, value in meta.val_metrics.items())

@@ -33,6 +33,7 @@ class Twin(str, Enum):
 SUFFIXES = {Twin.FP32: ".onnx", Twin.INT8: ".int8.onnx", Twin.ATTENTION: ".attn.onnx"}
 INT8_SUFFIX = "-int8"  # appended to a name to choose its int8 twin
 RESEARCH_PACKAGE, RESEARCH_DISTRIBUTION = "gcf_rt_research", "gcf-rt-research"
+INSTALL_RESEARCH = "from a checkout of this project: pip install ./runtime/research"
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ class RegisteredModel:
         if not self.installed():
             raise GcfError(f"{self.name!r} is registered but not installed: it ships in "
                            f"{RESEARCH_DISTRIBUTION} (research use only, MODEL_LICENSES.md); "
-                           f"pip install {RESEARCH_DISTRIBUTION}", field="model")
+                           f"{INSTALL_RESEARCH}", field="model")
         # pip installs the package as plain files, so the resource is a real path.
         return Path(str(resources.files(self.package).joinpath("models")))
 
