@@ -32,6 +32,7 @@ import argparse
 import hashlib
 import json
 import shutil
+from functools import partial
 from pathlib import Path
 from typing import NamedTuple
 
@@ -104,10 +105,18 @@ SETS = {
     # tested once on a fourth (merge), all as a tracker delivers them.
     "shifted": SmallSet("shifted", "highway-large", "finetune-highway", HIGHWAY, [],
                         ("pretrained", "finetune", *GUARDS)),
+    # The same the other way round, to confirm the guard the first split chose: fine-tuned on
+    # merge, tested on weave.
+    "shifted-back": SmallSet("shifted-back", "highway-large", "finetune-highway", HIGHWAY, [],
+                             ("pretrained", "finetune", "finetune-freeze")),
 }
-SHIFTED = {"train": ("weave", 12, 300.0), "val": ("weave", 112, 90.0),
-           "val-shifted": ("diverge", 113, 90.0), "test": ("merge", 213, 240.0),
-           "rehearsal": ("mixed", 14, 300.0)}
+# Per shifted set, each file's layout, seed and minutes of traffic.
+SHIFTED = {
+    "shifted": {"train": ("weave", 12, 300.0), "val": ("weave", 112, 90.0),
+                "val-shifted": ("diverge", 113, 90.0), "test": ("merge", 213, 240.0),
+                "rehearsal": ("mixed", 14, 300.0)},
+    "shifted-back": {"train": ("merge", 15, 300.0), "val": ("merge", 115, 90.0),
+                     "val-shifted": ("diverge", 116, 90.0), "test": ("weave", 216, 240.0)}}
 VEHICLE_SEEDS = {"train": (11, 180.0), "val": (111, 120.0), "test": (211, 600.0)}
 WEAVE_SEEDS = {"train": (12, 300.0), "val": (112, 90.0), "test": (212, 240.0)}
 PEDESTRIAN_CUTS = {"train": (0.0, 0.10), "val": (0.10, 0.15), "test": (0.15, 1.0)}
@@ -121,7 +130,7 @@ def data_files(small: SmallSet) -> dict[str, Path]:
     """The set's train/val/test CSVs under RUNS (relative to ROOT), written on first use."""
     folder = RUNS / "data" / small.name
     files = {split: folder / f"{split}.csv"
-             for split in (SHIFTED if small.name == "shifted" else ("train", "val", "test"))}
+             for split in SHIFTED.get(small.name, ("train", "val", "test"))}
     if not all((ROOT / f).is_file() for f in files.values()):
         (ROOT / folder).mkdir(parents=True, exist_ok=True)
         WRITERS[small.name]({split: ROOT / f for split, f in files.items()})
@@ -156,8 +165,8 @@ def _write_pedestrians(files: dict[str, Path]) -> None:
         synth.write_tracks_csv(part, files[split])
 
 
-def _write_shifted(files: dict[str, Path]) -> None:
-    for split, (scenario, seed, duration) in SHIFTED.items():
+def _write_shifted(files: dict[str, Path], layouts: dict[str, tuple[str, int, float]]) -> None:
+    for split, (scenario, seed, duration) in layouts.items():
         clean = synth.simulate(scenario, seed, duration)
         # the rehearsal file is the pretraining data as it was: clean
         synth.write_tracks_csv(clean if split == "rehearsal" else
@@ -165,7 +174,8 @@ def _write_shifted(files: dict[str, Path]) -> None:
 
 
 WRITERS = {"vehicles": _write_vehicles, "weave": _write_weave,
-           "pedestrians": _write_pedestrians, "shifted": _write_shifted}
+           "pedestrians": _write_pedestrians,
+           **{name: partial(_write_shifted, layouts=layouts) for name, layouts in SHIFTED.items()}}
 
 
 def commands(small: SmallSet, arm: str) -> list[list[str]]:
@@ -290,7 +300,7 @@ def best_val(r: dict) -> str:
 def summary() -> str:
     rows = ["| small set | arm | epochs run | best epoch | val minFDE | test minADE | test minFDE "
             "| CV minADE | CV minFDE | test scenes |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for name in (n for n in SETS if n != "shifted"):
+    for name in (n for n in SETS if n not in SHIFTED):
         done = records(name)
         tuned = next((r["pretrained_val"] for r in done.values() if "pretrained_val" in r), None)
         for arm, r in done.items():
@@ -307,20 +317,28 @@ def summary() -> str:
 
 
 def shifted_summary() -> str:
-    """The shifted set: each arm on the set's own validation (weave), on a validation from
-    another layout (diverge, which chooses the guard) and on the test from a third (merge)."""
-    rows = ["| arm | epochs run | best epoch | val minFDE (weave) | shifted val minFDE (diverge) "
-            "| shifted test minADE / minFDE (merge) | test scenes |",
-            "|---|---|---|---|---|---|---|"]
-    done = records("shifted")
+    """The shifted sets: each arm on the set's own validation, on a validation from another
+    layout and on the test from a third."""
+    rows = ["| set (train+val / shifted val / test) | arm | epochs run | best epoch | val minFDE "
+            "| shifted val minFDE | shifted test minADE / minFDE | test scenes |",
+            "|---|---|---|---|---|---|---|---|"]
+    for name, layouts in SHIFTED.items():
+        rows += _shifted_rows(name, " / ".join(layouts[s][0] for s in ("train", "val-shifted",
+                                                                      "test")))
+    return "\n".join(rows)
+
+
+def _shifted_rows(name: str, where: str) -> list[str]:
+    rows = []
+    done = records(name)
     tuned = next((r["pretrained_val"] for r in done.values() if "pretrained_val" in r), None)
     for arm, r in done.items():
         test, shifted = r["test"]["gcf"], r["val_shifted"]["gcf"]
         val = f"{tuned['minFDE']:.3f}" if arm == "pretrained" and tuned else best_val(r)
-        rows.append(f"| {arm} | {stopped(r)} | {r.get('best_epoch', '-')} | {val} | "
-                    f"{shifted['minFDE']:.3f} | {test['minADE']:.3f} / {test['minFDE']:.3f} | "
-                    f"{r['test']['samples']} |")
-    return "\n".join(rows)
+        rows.append(f"| {name} ({where}) | {arm} | {stopped(r)} | {r.get('best_epoch', '-')} | "
+                    f"{val} | {shifted['minFDE']:.3f} | {test['minADE']:.3f} / "
+                    f"{test['minFDE']:.3f} | {r['test']['samples']} |")
+    return rows
 
 
 def plot_curves(name: str) -> Path | None:
