@@ -55,7 +55,6 @@ class Arm(NamedTuple):
     warm_start: bool  # train with --init from the pretrained checkpoint
     overrides: list[str]  # beyond the preset's recipe
     tuning: bool = False  # the set's fine-tuning preset instead of its training preset
-    rehearsal: bool = False  # the set's rehearsal file (pretraining scenario) joins training
 
     @property
     def uses_pretrained(self) -> bool:
@@ -66,6 +65,8 @@ class Arm(NamedTuple):
 # measuring and the older warm starts keep.
 EPOCH_PATIENCE = "train.patience_steps=0"
 FREEZE_ENCODING = 'train.freeze=["mode_embedding", "prescorer", "encoder", "neighbor_embedding"]'
+# Five minutes of a recording `highway` trained on (the mixed ramp, seed 1) join the training.
+REHEARSAL = "data.rehearsal_seeds=[1]"
 ARMS = {"pretrained": Arm(False, False, []), "scratch": Arm(True, False, [EPOCH_PATIENCE]),
         # the preset's rule: patience stretched to train.patience_steps optimizer steps
         "scratch-steps": Arm(True, False, []),
@@ -75,11 +76,11 @@ ARMS = {"pretrained": Arm(False, False, []), "scratch": Arm(True, False, [EPOCH_
         "init-lr-1e-4": Arm(True, True, ["train.lr=1e-4", EPOCH_PATIENCE]),
         # Guards against a fine-tuning set unlike where the model runs (the "shifted" set):
         # the layers before the decoder held as pretrained; L2-SP at two strengths; the
-        # pretraining scenario mixed back in (rehearsal: a file as long as the set's own).
+        # pretraining data mixed back in (rehearsal: as long as the set's own).
         "finetune-freeze": Arm(True, True, [FREEZE_ENCODING], tuning=True),
         "finetune-l2sp-1": Arm(True, True, ["train.l2sp_weight=1.0"], tuning=True),
         "finetune-l2sp-10": Arm(True, True, ["train.l2sp_weight=10.0"], tuning=True),
-        "finetune-rehearsal": Arm(True, True, [], tuning=True, rehearsal=True)}
+        "finetune-rehearsal": Arm(True, True, [REHEARSAL], tuning=True)}
 GUARDS = ("finetune-freeze", "finetune-l2sp-1", "finetune-l2sp-10", "finetune-rehearsal")
 
 
@@ -108,13 +109,12 @@ SETS = {
     # The same the other way round, to confirm the guard the first split chose: fine-tuned on
     # merge, tested on weave.
     "shifted-back": SmallSet("shifted-back", "highway-large", "finetune-highway", HIGHWAY, [],
-                             ("pretrained", "finetune", "finetune-freeze")),
+                             ("pretrained", "finetune", "finetune-freeze", "finetune-rehearsal")),
 }
 # Per shifted set, each file's layout, seed and minutes of traffic.
 SHIFTED = {
     "shifted": {"train": ("weave", 12, 300.0), "val": ("weave", 112, 90.0),
-                "val-shifted": ("diverge", 113, 90.0), "test": ("merge", 213, 240.0),
-                "rehearsal": ("mixed", 14, 300.0)},
+                "val-shifted": ("diverge", 113, 90.0), "test": ("merge", 213, 240.0)},
     "shifted-back": {"train": ("merge", 15, 300.0), "val": ("merge", 115, 90.0),
                      "val-shifted": ("diverge", 116, 90.0), "test": ("weave", 216, 240.0)}}
 VEHICLE_SEEDS = {"train": (11, 180.0), "val": (111, 120.0), "test": (211, 600.0)}
@@ -168,9 +168,7 @@ def _write_pedestrians(files: dict[str, Path]) -> None:
 def _write_shifted(files: dict[str, Path], layouts: dict[str, tuple[str, int, float]]) -> None:
     for split, (scenario, seed, duration) in layouts.items():
         clean = synth.simulate(scenario, seed, duration)
-        # the rehearsal file is the pretraining data as it was: clean
-        synth.write_tracks_csv(clean if split == "rehearsal" else
-                               synth.degrade(clean, TRACKER, seed), files[split])
+        synth.write_tracks_csv(synth.degrade(clean, TRACKER, seed), files[split])
 
 
 WRITERS = {"vehicles": _write_vehicles, "weave": _write_weave,
@@ -192,10 +190,8 @@ def commands(small: SmallSet, arm: str) -> list[list[str]]:
         return evaluate
     preset = small.tuning_preset if recipe.tuning else small.preset
     shape = fit_pretrained(preset, ROOT / small.pretrained) if recipe.warm_start else []
-    train_files = [files["train"], *([files["rehearsal"]] if recipe.rehearsal else [])]
     sets = ["data.source=csv", f"data.name={small.name}",
-            f"data.train_files={json.dumps([str(f) for f in train_files])}",
-            f"data.val_files=[\"{files['val']}\"]",
+            f"data.train_files=[\"{files['train']}\"]", f"data.val_files=[\"{files['val']}\"]",
             f"data.test_files=[\"{files['test']}\"]", *small.overrides, *recipe.overrides,
             *shape, "train.threads=1"]  # two arms train side by side on 2 cores
     train = ["python", "-m", "gcf_cli", "train", "--config", preset,

@@ -65,3 +65,19 @@ def test_guards_need_a_warm_start_and_known_modules(pretrained, tmp_path):
               init=pretrained, show_progress=False)
     with pytest.raises(GcfError, match="train.l2sp_weight=-1.0 is out of range"):
         load_config("smoke", ["train.l2sp_weight=-1.0"])
+
+
+def test_rehearsal_adds_the_pretraining_scenario_to_training_only(tmp_path):
+    from gcf_train.data.sources import recordings
+
+    own = load_config("finetune-highway", [f'data.train_files=["{tmp_path / "a.csv"}"]',
+                                           f'data.val_files=["{tmp_path / "b.csv"}"]',
+                                           "data.rehearsal_seeds=[1, 3]"]).data
+    names, _ = recordings(own, "train")
+    assert names[0] == str(tmp_path / "a.csv") and len(names) == 3
+    assert [n.split(":")[:4] for n in names[1:]] == [["synth", "mixed", "1", "300.0"],
+                                                    ["synth", "mixed", "3", "300.0"]]
+    assert recordings(own, "val")[0] == [str(tmp_path / "b.csv")]
+    leaky = load_config("highway", ["data.rehearsal_seeds=[201]"]).data  # a test seed
+    with pytest.raises(GcfError, match=r"rehearsal_seeds \[201\] are validation or test seeds"):
+        recordings(leaky, "train")

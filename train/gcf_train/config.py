@@ -80,6 +80,12 @@ class DataConfig:
     # is the model's grid alone; [0.0, 0.1, 0.2, 0.3] adds every 10 Hz instant, as a vehicle
     # asks for predictions (validation and test stay on the grid).
     train_phases: list[float] = field(default_factory=lambda: [0.0])
+    # Rehearsal while fine-tuning: simulated recordings of `scenario` (the synthetic ramp
+    # `highway` was trained on), one per seed, rehearsal_duration_s long, join the training
+    # split of any source, so that a small set of one's own does not pull the model away from
+    # what it knew (studies/finetune.md, "Fine-tuning that transfers").
+    rehearsal_seeds: list[int] = field(default_factory=list)
+    rehearsal_duration_s: float = 300.0
 
     @property
     def resolved_agent_type(self) -> str:

@@ -24,22 +24,47 @@ SPLITS = ("train", "val", "test")
 
 
 def recordings(config: DataConfig, split: str) -> tuple[list[str], Callable[[str], TrackTable]]:
-    """The recordings of a split, as cache-keyable names, and how to read one."""
+    """The recordings of a split, as cache-keyable names, and how to read one; the training
+    split also has the rehearsal recordings (``data.rehearsal_seeds``)."""
+    names, read = _own_recordings(config, split)
+    if split != "train" or not config.rehearsal_seeds:
+        return names, read
+    if config.source == "synth":
+        held_out = set(config.rehearsal_seeds) & set(config.val_seeds + config.test_seeds)
+        if held_out:
+            raise GcfError(f"data.rehearsal_seeds {sorted(held_out)} are validation or test "
+                           "seeds of this synthetic source: they would train on what scores")
+    rehearsal = [_synth_name(config.scenario, seed, config.rehearsal_duration_s)
+                 for seed in config.rehearsal_seeds]
+    return names + rehearsal, lambda name: _read_synth(name) if name in rehearsal else read(name)
+
+
+def _synth_name(scenario: str, seed: int, duration_s: float) -> str:
+    from gcf_train.data import synth
+
+    # The simulator's own source is part of the name, so that a changed generator can never be
+    # served from a cache built by an older one.
+    version = hashlib.sha256(Path(synth.__file__).read_bytes()).hexdigest()[:12]
+    return f"synth:{scenario}:{seed}:{duration_s}:{version}"
+
+
+def _read_synth(name: str) -> TrackTable:
+    from gcf_train.data import synth
+
+    _, scenario, seed, duration_s, _ = name.split(":")
+    return synth.simulate(scenario, int(seed), float(duration_s))
+
+
+def _own_recordings(config: DataConfig, split: str
+                    ) -> tuple[list[str], Callable[[str], TrackTable]]:
     if config.source == "eth_ucy":
         return [str(p) for p in eth_ucy.split_files(config.held_out_scene, split)], \
             lambda name: eth_ucy.read_recording(Path(name))
     if config.source == "synth":
-        from gcf_train.data import synth
-
         seeds = {"train": config.train_seeds, "val": config.val_seeds,
                  "test": config.test_seeds}[split]
-        # The simulator's own source is part of the name, so that a changed generator can never
-        # be served from a cache built by an older one.
-        version = hashlib.sha256(Path(synth.__file__).read_bytes()).hexdigest()[:12]
-        return [f"synth:{config.scenario}:{seed}:{config.duration_s}:{version}"
-                for seed in seeds], \
-            lambda name: synth.simulate(config.scenario, int(name.split(":")[2]),
-                                        config.duration_s)
+        return [_synth_name(config.scenario, seed, config.duration_s) for seed in seeds], \
+            _read_synth
     files = {"train": config.train_files, "val": config.val_files,
              "test": config.test_files}[split]
     if not files:
