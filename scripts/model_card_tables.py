@@ -238,9 +238,9 @@ def held_out_rows(name: str) -> tuple[list[tuple[str, str, dict]], str]:
     rows = []
     for scene in SCENES:
         record = json.loads((ACCURACY_RUNS / f"{scene}-gcf-s0.json").read_text())
-        rows.append((scene, "not published", {"best_epoch": record["best_epoch"],
-                                             "test": record["test"]["gcf"],
-                                             "cv": record["test"]["cv"]}))
+        rows.append((scene, f"`models/zoo/d128/{scene}-gcf-s0.pt`",
+                     {"best_epoch": record["best_epoch"],
+                      "test": record["test"]["gcf"], "cv": record["test"]["cv"]}))
     return rows, (f"From `{rel(ACCURACY_RUNS)}/<scene>-gcf-s0.json` (`python -m studies.accuracy`, "
                   "[accuracy-v2](../../studies/accuracy-v2.md)): the `pedestrian-large` recipe "
                   "with one scene held out (`<scene>.toml`; K per scene), seed 0, selected on the "

@@ -160,7 +160,7 @@ def checkpoint_of(name: str) -> Path:
     if name.endswith(f"-{REFERENCE}"):
         if data == "synth":
             return checkpoint_path("highway-large")  # the shipped model before this study
-        return ROOT / "models" / "zoo" / f"{data}-gcf-s0.pt"
+        return ROOT / "models" / "zoo" / "d128" / f"{data}-gcf-s0.pt"
     run = ROOT / RUNS / name / "best.pt"
     if not run.is_file() and CHOSEN.get(data) == name and data in SHIPPED_FROM:
         shipped = checkpoint_path(SHIPPED_FROM[data])

@@ -31,7 +31,7 @@ from gcf_train.model import GContextFormer
 from gcf_train.shipped import checkpoint_path
 
 MODELS = {"synth (dot, K=100)": checkpoint_path("highway"),
-          "zara1 (literal, K=70)": ROOT / "models" / "zoo" / "zara1-gcf-s0.pt"}
+          "zara1 (literal, K=70)": ROOT / "models" / "zoo" / "d128" / "zara1-gcf-s0.pt"}
 
 
 def with_torch_dropout(model: GContextFormer) -> GContextFormer:

@@ -100,7 +100,7 @@ SETS = {
     "weave": SmallSet("weave", "highway-large", "finetune-highway", HIGHWAY, []),
     # Not the run's best.pt, which appears with its first epoch: the zoo publishes finished runs.
     "pedestrians": SmallSet("pedestrians", "zara1", "finetune-pedestrian",
-                            "models/zoo/zara1-gcf-s0.pt", []),
+                            "models/zoo/d128/zara1-gcf-s0.pt", []),
     # A fleet's case: fine-tuned and validated where its data came from (weave, as `weave`),
     # run elsewhere. The guards are chosen on a validation from a third layout (diverge) and
     # tested once on a fourth (merge), all as a tracker delivers them.
