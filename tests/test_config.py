@@ -173,3 +173,11 @@ def test_a_preset_is_found_by_name_from_any_directory(tmp_path, monkeypatch):
     assert load_config("highway").data.source == "synth"
     with pytest.raises(GcfError, match="not a preset name .*highway"):
         load_config("nonexistent")
+
+
+def test_an_old_model_name_finds_its_checkpoint_with_a_warning(capsys):
+    from gcf_train.shipped import checkpoint_path, existing_checkpoint
+
+    assert existing_checkpoint("gcf_synth") == checkpoint_path("highway")
+    assert existing_checkpoint("gcf_pedestrian_large") == checkpoint_path("pedestrian-large")
+    assert "'gcf_synth' is now called 'highway'" in capsys.readouterr().err

@@ -13,7 +13,7 @@ from importlib import resources
 from pathlib import Path
 
 from gcf_rt.errors import GcfError
-from gcf_rt.registry import REGISTRY, registered
+from gcf_rt.registry import REGISTRY, RENAMED, registered
 
 CHECKPOINTS = resources.files("gcf_train").joinpath("checkpoints")
 
@@ -24,7 +24,8 @@ def checkpoint_path(name: str) -> Path:
 
 
 def is_shipped_name(value: str | Path) -> bool:
-    return str(value) in {entry.name for entry in REGISTRY}
+    """A registered name, or one from before 0.2.0 (`registered` warns and renames it)."""
+    return str(value) in {entry.name for entry in REGISTRY} | set(RENAMED)
 
 
 def resolve_checkpoint(value: str | Path) -> Path:
