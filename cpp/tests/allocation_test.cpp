@@ -5,6 +5,7 @@
 // Counts global operator new, so it is not built with the sanitizers.
 #include <onnxruntime_cxx_api.h>
 
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <cstdio>
@@ -40,14 +41,23 @@ using namespace gcf::test;
 
 namespace {
 
-constexpr int kCalls = 50;
+constexpr int kCalls = 50, kRounds = 3;
 
+// The fewest heap allocations per call over kRounds rounds of kCalls: the steady state. On a
+// loaded machine onnxruntime's Run now and then allocates a little more in one round (a 10 Hz
+// update once measured 768.2 against a bare Run's 766.1 with four other processes on two cores;
+// rerun alone it passed), so one round can mistake that for the code under test.
 template <typename Call>
 double allocations_per_call(Call call) {
     for (int i = 0; i < 5; ++i) call();  // warm-up: workspaces, bindings, ORT arena
-    const long before = g_allocations;
-    for (int i = 0; i < kCalls; ++i) call();
-    return double(g_allocations - before) / kCalls;
+    double fewest = 0.0;
+    for (int round = 0; round < kRounds; ++round) {
+        const long before = g_allocations;
+        for (int i = 0; i < kCalls; ++i) call();
+        const double per_call = double(g_allocations - before) / kCalls;
+        fewest = round == 0 ? per_call : std::min(fewest, per_call);
+    }
+    return fewest;
 }
 
 // Heap allocations of one bare ONNX Runtime Run on `b` scenes, pre-bound, with the Predictor's
