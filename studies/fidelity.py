@@ -316,7 +316,9 @@ def replace_block(block: str, text: str) -> None:
 
 
 def summary() -> str:
-    text = "\n".join(table(s) for s in ZOO_SCENES if rows(s))
+    text = "\n".join([table(s) for s in ZOO_SCENES if rows(s)]
+                     + [pairs_table(s) for s in ZOO_SCENES
+                        if all(load(p.name) for p in pair_points(s)[:2])])
     replace_block(BLOCK, text)
     return text
 

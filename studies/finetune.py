@@ -66,20 +66,22 @@ class Arm(NamedTuple):
 EPOCH_PATIENCE = "train.patience_steps=0"
 FREEZE_ENCODING = 'train.freeze=["mode_embedding", "prescorer", "encoder", "neighbor_embedding"]'
 # Five minutes of a recording `highway` trained on (the mixed ramp, seed 1) join the training.
-REHEARSAL = "data.rehearsal_seeds=[1]"
+REHEARSAL, NO_REHEARSAL = "data.rehearsal_seeds=[1]", "data.rehearsal_seeds=[]"
 ARMS = {"pretrained": Arm(False, False, []), "scratch": Arm(True, False, [EPOCH_PATIENCE]),
         # the preset's rule: patience stretched to train.patience_steps optimizer steps
         "scratch-steps": Arm(True, False, []),
-        "finetune": Arm(True, True, [], tuning=True),
+        # the fine-tuning preset as these arms measured it, before it took rehearsal
+        "finetune": Arm(True, True, [NO_REHEARSAL], tuning=True),
         "init": Arm(True, True, [EPOCH_PATIENCE]),
         # a tenth of the preset's rate: small data moves a good start less far
         "init-lr-1e-4": Arm(True, True, ["train.lr=1e-4", EPOCH_PATIENCE]),
         # Guards against a fine-tuning set unlike where the model runs (the "shifted" set):
         # the layers before the decoder held as pretrained; L2-SP at two strengths; the
         # pretraining data mixed back in (rehearsal: as long as the set's own).
-        "finetune-freeze": Arm(True, True, [FREEZE_ENCODING], tuning=True),
-        "finetune-l2sp-1": Arm(True, True, ["train.l2sp_weight=1.0"], tuning=True),
-        "finetune-l2sp-10": Arm(True, True, ["train.l2sp_weight=10.0"], tuning=True),
+        "finetune-freeze": Arm(True, True, [FREEZE_ENCODING, NO_REHEARSAL], tuning=True),
+        "finetune-l2sp-1": Arm(True, True, ["train.l2sp_weight=1.0", NO_REHEARSAL], tuning=True),
+        "finetune-l2sp-10": Arm(True, True, ["train.l2sp_weight=10.0", NO_REHEARSAL],
+                                tuning=True),
         "finetune-rehearsal": Arm(True, True, [REHEARSAL], tuning=True)}
 GUARDS = ("finetune-freeze", "finetune-l2sp-1", "finetune-l2sp-10", "finetune-rehearsal")
 

@@ -143,3 +143,24 @@ def test_training_facts_and_the_summary_read_a_run_folder(finetune, tmp_path):
     assert rows[3].startswith("| tiny | finetune | 4 (early) | 2 | 1.500 | 0.500 | 1.000 |")
     plot = finetune.plot_curves("tiny")
     assert plot == finetune.RESULTS / "tiny-val.png" and plot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_shifted_set_scores_the_shifted_validation_and_each_guard_differs_by_its_key(
+        finetune, monkeypatch):
+    monkeypatch.setattr(finetune, "data_files", lambda small: {
+        split: Path(f"{split}.csv") for split in ("train", "val", "val-shifted", "test")})
+    monkeypatch.setattr(finetune, "fit_pretrained", lambda preset, checkpoint: [])
+    small = finetune.SmallSet("tiny", "highway-large", "finetune-highway", "pretrained.pt", [],
+                              ("pretrained", "finetune", *finetune.GUARDS))
+    scored = [c[c.index("--data") + 1] for c in finetune.commands(small, "pretrained")]
+    assert scored == ["val-shifted.csv", "test.csv"]
+    train = {arm: finetune.commands(small, arm)[0] for arm in small.arms if arm != "pretrained"}
+    assert all(cmd[-2:] == ["--init", "pretrained.pt"] for cmd in train.values())
+    sets = {arm: {cmd[i + 1] for i, a in enumerate(cmd) if a == "--set"}
+            for arm, cmd in train.items()}
+    extra = {arm: sets[arm] - sets["finetune"] for arm in finetune.GUARDS}
+    assert extra == {"finetune-freeze": {finetune.FREEZE_ENCODING},
+                     "finetune-l2sp-1": {"train.l2sp_weight=1.0"},
+                     "finetune-l2sp-10": {"train.l2sp_weight=10.0"},
+                     "finetune-rehearsal": {finetune.REHEARSAL}}
+    assert finetune.NO_REHEARSAL in sets["finetune"]  # the preset as it was measured
