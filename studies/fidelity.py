@@ -250,8 +250,10 @@ def table(scene: str) -> str:
 
 
 def _metrics(test: dict) -> dict:
-    """The model's metrics in a `gcf eval --json` record (beside constant velocity's)."""
-    return test["gcf"]
+    """The model's metrics in a `gcf eval --json` record (keyed by its variant, beside constant
+    velocity's)."""
+    (variant,) = [key for key, value in test.items() if isinstance(value, dict) and key != "cv"]
+    return test[variant]
 
 
 def test_path(name: str) -> Path:

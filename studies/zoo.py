@@ -41,7 +41,7 @@ def publish(finished: dict[str, Finished], owed: list[str]) -> tuple[Path, dict]
             raise SystemExit(f"{name}: finished, but neither {done.checkpoint} nor {target} is")
         data = target.read_bytes()
         entries[name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data),
-                         "best_epoch": done.best_epoch, "test": done.test["gcf"],
+                         "best_epoch": done.best_epoch, "test": done.test["gcf"],  # GCF only
                          "cv": done.test["cv"], "command": done.command,
                          "test_command": done.test_command}
     stale = sorted(p.name for p in ZOO.glob("*.pt") if p.stem not in entries)
