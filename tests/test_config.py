@@ -121,10 +121,15 @@ def test_the_scene_presets_share_the_pedestrian_recipes():
             assert config.data.held_out_scene == scene and config.model.k_modes == k
             assert config.scene == recipe.scene
             assert replace(config.model, k_modes=recipe.model.k_modes) == recipe.model
-            assert config.train == recipe.train
-    # the bank chosen on validation (studies/fidelity.md): the paper's, with raw ends
-    bank = load_config("pedestrian").train
-    assert (bank.mode_bank, bank.mode_smoothing_ends, bank.mode_segments) == ("plain", "raw", [])
+            bank = {"mode_bank": "plain", "mode_segments": []} if scene == "eth" else {}
+            assert config.train == replace(recipe.train, **bank)  # eth.toml: TUTR's eth bank
+    # the bank chosen on validation (studies/fidelity.md): the paper's, with raw ends; the d = 128
+    # recipe keeps the bank that trained pedestrian-large
+    chosen, large = load_config("pedestrian").train, load_config("pedestrian-large").train
+    assert (chosen.mode_bank, chosen.mode_smoothing_ends, chosen.mode_segments) == \
+        ("plain", "raw", [])
+    assert (large.mode_bank, large.mode_smoothing_ends, large.mode_segments) == \
+        ("stretched", "padded", [0.5, 0.75])
 
 
 def test_an_old_preset_name_is_its_new_one_with_a_warning(capsys):
