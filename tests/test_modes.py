@@ -105,8 +105,10 @@ def test_plain_is_kmeans_on_the_futures_alone_and_the_others_are_not():
 def test_the_default_keeps_each_presets_bank():
     assert TrainConfig().mode_bank == "plain"
     assert TrainConfig(mode_segments=[0.5]).mode_bank == "stretched"
-    pedestrian = load_config("pedestrian").train
-    assert (pedestrian.mode_bank, pedestrian.mode_smoothing_ends) == ("stretched", "padded")
+    large = load_config("pedestrian-large").train
+    assert (large.mode_bank, large.mode_smoothing_ends) == ("stretched", "padded")
+    pedestrian = load_config("pedestrian").train  # the bank chosen since (studies/fidelity.md)
+    assert (pedestrian.mode_bank, pedestrian.mode_smoothing_ends) == ("plain", "raw")
     assert load_config("eth").train.mode_bank == "plain"
     # a checkpoint saved before the keys existed reads as the bank it was trained with
     saved = from_dict({"train": {"mode_segments": [0.5, 0.75], "mode_smoothing": 3}})
@@ -127,10 +129,11 @@ def test_unknown_bank_values_are_refused(overrides, message):
         load_config("smoke", overrides)
 
 
-def test_the_pedestrian_preset_needs_its_segments_cleared_for_another_bank():
+def test_the_stretched_preset_needs_its_segments_cleared_for_another_bank():
     with pytest.raises(GcfError, match="set train.mode_segments=\\[\\]"):
-        load_config("pedestrian", ["train.mode_bank=tutr-shifted"])
-    shifted = load_config("pedestrian", ["train.mode_bank=tutr-shifted", "train.mode_segments=[]"])
+        load_config("pedestrian-large", ["train.mode_bank=tutr-shifted"])
+    shifted = load_config("pedestrian-large", ["train.mode_bank=tutr-shifted",
+                                               "train.mode_segments=[]"])
     assert shifted.train.mode_bank == "tutr-shifted"
 
 
