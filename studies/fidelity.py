@@ -209,9 +209,9 @@ def pairs_table(scene: str) -> str:
     if not changes:
         return f"{scene}: no finished GCF and Base pair yet\n"
     mean = sum(changes) / len(changes)
-    spread = (sum((c - mean) ** 2 for c in changes) / (len(changes) - 1)) ** 0.5 \
-        if len(changes) > 1 else float("nan")
-    lines += ["", f"Paired change over {len(changes)} seed(s): {mean:+.1f} % ± {spread:.1f}."]
+    spread = (f" ± {(sum((c - mean) ** 2 for c in changes) / (len(changes) - 1)) ** 0.5:.1f}"
+              if len(changes) > 1 else "")
+    lines += ["", f"Paired change over {len(changes)} seed(s): {mean:+.1f} %{spread}."]
     return "\n".join(lines) + "\n"
 
 
