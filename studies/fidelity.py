@@ -159,17 +159,31 @@ def too_late(deadline: str | None) -> bool:
 
 
 def run(planned: Callable[[], list[Point]], deadline: str | None) -> None:
-    """Train the first unfinished point of ``planned()`` until none is left, asking again after
-    each (a later point may depend on an earlier one's result)."""
+    """Train the first unfinished point of ``planned()`` that no other process is training, until
+    none is left, asking again after each (a later point may depend on an earlier one's result).
+    A failed run stops it."""
     while todo := [p for p in planned() if not record_path(p.name).is_file()]:
         if too_late(deadline):
             runner.say(f"not starting {todo[0].name}: past {deadline} UTC; rerun to resume")
             return
         try:
-            runner.say(train_point(todo[0]))
+            if not any(train_claimed(point) for point in todo):
+                runner.say(f"{len(todo)} unfinished, each being trained by another process")
+                return
         except subprocess.CalledProcessError as err:
-            runner.say(f"run {todo[0].name} failed ({err}); see its train.log")
+            runner.say(f"a run failed ({err}); see its train.log")
             return
+
+
+def train_claimed(point: Point) -> bool:
+    """Train ``point`` unless another process holds it; False if one does."""
+    with runner.claimed(ROOT / RUNS / f"{point.name}.lock") as mine:
+        if not mine:
+            return False
+        if record_path(point.name).is_file():  # finished by the other process meanwhile
+            return True
+        runner.say(train_point(point))
+        return True
 
 
 def final_point(scene: str, variant: str = "gcf", seed: int = 0) -> Point:

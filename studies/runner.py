@@ -2,13 +2,15 @@
 names no machine's paths, with "python" meaning the interpreter that runs the study."""
 from __future__ import annotations
 
+import fcntl
 import json
 import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Iterable, TypeVar
+from typing import Callable, Iterable, Iterator, TypeVar
 
 from gcf_rt.atomic import AtomicFile
 
@@ -32,6 +34,21 @@ def write_record(path: Path, record: object) -> Path:
         json.dump(record, stream, indent=1)
         stream.write("\n")
     return path
+
+
+@contextmanager
+def claimed(lock_path: Path) -> Iterator[bool]:
+    """Whether this process now holds ``lock_path``'s lock, held until the block ends: two studies
+    started side by side each train a different run. The kernel drops the lock when its process
+    dies, so a run cut off is free to resume, with no stale file to clean up."""
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    with lock_path.open("a") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        yield True
 
 
 def print_rows(rows: list[dict], json_path: Path | None) -> None:
