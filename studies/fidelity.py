@@ -12,7 +12,10 @@ with some switches, in this order (zara1 first, then univ):
 4. ``tutr-raw``: TUTR's time-shifted bank, raw ends (and ``tutr-raw-abs`` if it beats
    plain-raw on validation minFDE);
 5. ``<best>-tutr-opt``: the best of those under TUTR's optimisation (constant 3e-4, no warm-up,
-   batch 128, about 9.4k steps, every epoch run; ``zara1-edge-tutr-opt.toml``).
+   batch 128, about 9.4k steps, every epoch run; ``zara1-edge-tutr-opt.toml``);
+6. ``plain-raw-stream`` and ``plain-raw-mlp-qk``: the chosen recipe with TUTR's dropout placement
+   (``model.dropout_placement=stream``) or its social decoder's MLP query/key projections
+   (``model.decoder_query_key=mlp``).
 
 Points after the first two are planned once the points they build on have finished. A finished point leaves
 ``studies/results/fidelity/<point>.json`` (its validation curve and best epoch), so a rerun skips
@@ -71,6 +74,10 @@ ABSOLUTE = ['model.regression_head="absolute"']
 TUTR_OPT = ["train.lr=3e-4", 'train.lr_schedule="constant"', "train.warmup_epochs=0.0",
             "train.batch_size=128", "train.patience=0"]
 TUTR_STEPS = 9_400
+# TUTR's layer details, each alone on the chosen recipe: dropout on the residual stream after
+# each LayerNorm, and two-layer MLP query/key projections in the social decoder.
+TUTR_LAYERS = {"stream": ['model.dropout_placement="stream"'],
+               "mlp-qk": ['model.decoder_query_key="mlp"']}
 
 
 class Point(NamedTuple):
@@ -119,7 +126,8 @@ def plan(scene: str) -> list[Point]:
     absolute head once plain-raw finished (the paper's bank and eq. 22 as written: the point that
     tells most, so it runs before the second bank), tutr-raw, tutr-raw's absolute head if
     tutr-raw beats plain-raw on validation, then TUTR's optimisation on the best of them all once
-    they finished (each chosen on validation minFDE)."""
+    they finished (each chosen on validation minFDE), and TUTR's layer details (`TUTR_LAYERS`),
+    each alone on the chosen recipe."""
     preset = f"{scene}-edge"
     if scene not in SCENES:  # a scene the recipe was not chosen on: the chosen recipe alone
         return [Point(preset, "gcf", CHOSEN, BANKS[CHOSEN])]
@@ -138,7 +146,8 @@ def plan(scene: str) -> list[Point]:
         best = min(points, key=lambda p: best_validation(records[p.name])["minFDE"])
         points.append(Point(preset, "gcf", f"{best.tag}-tutr-opt", best.overrides + TUTR_OPT
                             + [f"train.epochs={tutr_epochs(n_train)}"]))
-    return points
+    return points + [Point(preset, "gcf", f"{CHOSEN}-{tag}", BANKS[CHOSEN] + sets)
+                     for tag, sets in TUTR_LAYERS.items()]
 
 
 def train_point(point: Point) -> str:

@@ -1,5 +1,5 @@
-"""The fidelity switches (studies/fidelity.md): what the regression head of eq. (22) outputs, and
-TUTR's optimisation as a preset."""
+"""The fidelity switches (studies/fidelity.md): what the regression head of eq. (22) outputs, TUTR's
+dropout placement and query/key MLPs, and TUTR's optimisation as a preset."""
 from __future__ import annotations
 
 import math
@@ -11,6 +11,9 @@ from gcf_rt.errors import GcfError
 from gcf_rt.spec import SceneSpec
 from gcf_train.checkpoint import load_checkpoint
 from gcf_train.config import REGRESSION_HEADS, ModelConfig, from_dict, load_config, upgrade_saved
+from gcf_train.layers.dropout import Dropout
+from gcf_train.layers.feedforward import FeedForward
+from gcf_train.layers.residual import DROPOUT_PLACEMENTS
 from gcf_train.model import GContextFormer
 from gcf_train.schedule import learning_rate
 from gcf_train.train import WEIGHT_FIELDS
@@ -21,8 +24,8 @@ B, K, D = 3, 12, 32
 
 def make_model(head: str, modes: torch.Tensor | None = None, **overrides) -> GContextFormer:
     torch.manual_seed(0)
-    config = ModelConfig(d_model=D, heads=4, k_modes=K, top_k=5, dropout=0.0,
-                         regression_head=head, **overrides)
+    config = ModelConfig(**{"d_model": D, "heads": 4, "k_modes": K, "top_k": 5, "dropout": 0.0,
+                            "regression_head": head, **overrides})
     if modes is None:
         modes = torch.randn(K, SPEC.t_pred, 2)
     return GContextFormer(config, SPEC, modes).eval()
@@ -106,17 +109,78 @@ def test_the_default_is_todays_residual_head_also_for_old_checkpoints():
     assert "regression_head" in WEIGHT_FIELDS
 
 
-def test_an_absolute_model_trains_saves_and_exports(tmp_path):
+@pytest.mark.parametrize("switches", [
+    {"regression_head": "absolute"},
+    {"dropout_placement": "stream", "decoder_query_key": "mlp"},
+])
+def test_a_model_on_tutrs_switches_trains_saves_and_exports(tmp_path, switches):
     from gcf_export.export import export
     from gcf_train.train import train
 
-    train(load_config("smoke", ["model.regression_head=absolute"]), tmp_path / "run",
-          show_progress=False)
+    train(load_config("smoke", [f'model.{k}="{v}"' for k, v in switches.items()]),
+          tmp_path / "run", show_progress=False)
     ckpt = load_checkpoint(tmp_path / "run" / "best.pt")
-    assert ckpt.config.model.regression_head == "absolute"
-    assert not ckpt.model.residual_head
+    assert {k: getattr(ckpt.config.model, k) for k in switches} == switches
+    assert ckpt.model.residual_head == (ckpt.config.model.regression_head == "residual")
     result = export(ckpt, tmp_path / "model.onnx", top_k=5)
     assert result.report.ok, result.report.lines()
+
+
+@pytest.mark.parametrize("variant", [("standard", "standard"), ("mae", "hid")])
+def test_the_dropout_placements_differ_in_training_only(variant):
+    """TUTR's placement drops the residual stream after each LayerNorm and nothing inside the
+    feed-forward block; in eval mode dropout is the identity, so the same weights predict the
+    same under either (the exported graph does not depend on it)."""
+    encoder, decoder = variant
+    update, stream = (make_model("residual", torch.randn(K, SPEC.t_pred, 2), encoder=encoder,
+                                 decoder=decoder, dropout_placement=placement, dropout=0.3)
+                      for placement in DROPOUT_PLACEMENTS)
+    stream.load_state_dict(update.state_dict())  # the same parameters under both
+    obs, nbr, mask = inputs()
+    with torch.no_grad():
+        torch.testing.assert_close(stream.predict(obs, nbr, mask, 5)[0],
+                                   update.predict(obs, nbr, mask, 5)[0], rtol=0, atol=0)
+        index = torch.randint(0, K, (B,))
+        outputs = []
+        for model in (update, stream):
+            model.train()
+            torch.manual_seed(3)
+            outputs.append(model(obs, nbr, mask, index)[0])
+        assert not torch.allclose(*outputs)
+    hidden = [m.net[2] for m in stream.modules() if isinstance(m, FeedForward)]
+    assert hidden and all(isinstance(h, torch.nn.Identity) for h in hidden)
+    assert all(isinstance(m.net[2], Dropout) for m in update.modules()
+               if isinstance(m, FeedForward))
+
+
+def test_the_mlp_query_key_projections_are_the_social_decoders_only():
+    """TUTR's social decoder projects queries and keys through Linear-ReLU-Linear; values, the
+    output and the mode encoder keep one Linear."""
+    model = make_model("residual", decoder_query_key="mlp")
+    for layer in model.decoder:
+        assert [type(m) for m in layer.cross.query] == [torch.nn.Linear, torch.nn.ReLU,
+                                                        torch.nn.Linear]
+        assert isinstance(layer.cross.key, torch.nn.Sequential)
+        assert isinstance(layer.cross.value, torch.nn.Linear)
+    linear = make_model("residual")
+    assert not any(isinstance(m, torch.nn.Sequential)
+                   for layer in linear.decoder for m in layer.cross.modules())
+    extra = sum(p.numel() for p in model.parameters()) - sum(
+        p.numel() for p in linear.parameters())
+    assert extra == len(model.decoder) * 2 * (D * D + D)  # one more Linear for q and for k
+    obs, nbr, mask = inputs()
+    assert bool(torch.isfinite(model.predict(obs, nbr, mask, 5)[0]).all())
+    assert "decoder_query_key" in WEIGHT_FIELDS  # a warm start must keep the weights' shape
+
+
+@pytest.mark.parametrize("key, value", [("dropout_placement", "before"),
+                                        ("decoder_query_key", "deep")])
+def test_an_unknown_tutr_switch_is_refused_and_the_defaults_are_todays(key, value):
+    with pytest.raises(GcfError, match=rf"model.{key}='{value}' is not one of"):
+        load_config("smoke", [f"model.{key}={value}"])
+    for preset in (None, "pedestrian", "highway", "zara1-edge"):
+        model = load_config(preset).model
+        assert (model.dropout_placement, model.decoder_query_key) == ("update", "linear")
 
 
 def test_tutr_optimisation_preset_is_a_constant_3e_4_at_batch_128_for_9_4k_steps():
@@ -152,7 +216,11 @@ def test_the_studys_tutr_optimisation_keys_are_the_preset(tmp_path, monkeypatch)
 
     monkeypatch.setattr(fidelity, "RECORDS", tmp_path / "records")
     monkeypatch.setattr(fidelity, "RUNS", tmp_path / "runs")
-    tags = lambda: [p.tag for p in fidelity.plan("zara1")]  # noqa: E731
+    layers = ["plain-raw-stream", "plain-raw-mlp-qk"]  # TUTR's layer details: always planned
+    tags = lambda: [p.tag for p in fidelity.plan("zara1")][:-2]  # noqa: E731
+    assert [p.tag for p in fidelity.plan("zara1")][-2:] == layers
+    assert load_config("zara1-edge", fidelity.plan("zara1")[-1].overrides).model \
+        .decoder_query_key == "mlp"
     assert tags() == ["today", "plain-raw", "tutr-raw"]
 
     def finish(tag: str, fde: float) -> None:
@@ -169,11 +237,12 @@ def test_the_studys_tutr_optimisation_keys_are_the_preset(tmp_path, monkeypatch)
     finish("tutr-raw", 0.36)  # the better bank: its absolute head too
     assert tags() == ["today", "plain-raw", "plain-raw-abs", "tutr-raw", "tutr-raw-abs"]
     finish("tutr-raw-abs", 0.35)
-    assert len(fidelity.plan("zara1")) == 5  # no TUTR point before the scene count is known
+    assert len(tags()) == 5  # no TUTR point before the scene count is known
     log = tmp_path / "runs" / "zara1-edge-gcf-today" / "train.log"
     log.parent.mkdir(parents=True)
     log.write_text("28577 training and 5184 validation scenes; ...\n")
     last = fidelity.plan("zara1")[5]
+    assert [p.tag for p in fidelity.plan("zara1")][6:] == layers
     assert last.tag == "tutr-raw-abs-tutr-opt" and "train.epochs=42" in last.overrides
     assert last.overrides[:4] == fidelity.BANKS["tutr-raw"] + fidelity.ABSOLUTE
     assert fidelity.chosen("zara1").tag == "tutr-raw-abs"

@@ -22,6 +22,8 @@ from gcf_rt.errors import GcfError
 from gcf_rt.registry import renamed
 from gcf_rt.spec import SceneSpec
 from gcf_rt.tracks import ColumnMap
+from gcf_train.layers.attention import QUERY_KEY_PROJECTIONS
+from gcf_train.layers.residual import DROPOUT_PLACEMENTS
 from gcf_train.modules.hid import HID_CONTEXT_NORMS
 from gcf_train.modules.mae import MAE_ATTENTION_FORMS
 
@@ -130,6 +132,12 @@ class ModelConfig:
     # starts from, and leans on, the mode bank; "absolute" is eq. (22) as written (and TUTR's
     # head): the output is the trajectory itself, and the mode enters only through the tokens.
     regression_head: str = "residual"
+    # Where each layer's dropout goes (layers/residual.py): "update" (the sublayer's output before
+    # the residual join, every shipped model) or "stream" (TUTR's: after the LayerNorm).
+    dropout_placement: str = "update"
+    # The social decoder's query and key projections (layers/attention.py): "linear" (every
+    # shipped model) or "mlp" (TUTR's two-layer MLP).
+    decoder_query_key: str = "linear"
 
     @property
     def variant(self) -> str:
@@ -286,6 +294,10 @@ class RunConfig:
         _check_choice("model.mae_attention", self.model.mae_attention, MAE_ATTENTION_FORMS)
         _check_choice("model.hid_context_norm", self.model.hid_context_norm, HID_CONTEXT_NORMS)
         _check_choice("model.regression_head", self.model.regression_head, REGRESSION_HEADS)
+        _check_choice("model.dropout_placement", self.model.dropout_placement,
+                      DROPOUT_PLACEMENTS)
+        _check_choice("model.decoder_query_key", self.model.decoder_query_key,
+                      QUERY_KEY_PROJECTIONS)
         _check_choice("train.lr_schedule", self.train.lr_schedule, LR_SCHEDULES)
         _check_choice("train.scale_aug_dist", self.train.scale_aug_dist, ("uniform", "normal"))
         _check_choice("train.precision", self.train.precision, ("fp32", "bf16"))

@@ -41,6 +41,7 @@ class GContextFormer(nn.Module):
                            f"{spec.t_pred}, 2)")
         self.config, self.spec = config, spec
         d, h, f, p = config.d_model, config.heads, config.ffn_mult, config.dropout
+        stream, query_key = config.dropout_placement == "stream", config.decoder_query_key
         self.register_buffer("modes", modes.float())
         # Softmax temperature of the inference probabilities (section 2.4.1), fitted after
         # training by `gcf export`; not saved with the weights, so every checkpoint loads at 1.
@@ -52,19 +53,21 @@ class GContextFormer(nn.Module):
         self.prescorer = (nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, 1))
                           if self.kept_modes < config.k_modes else None)
         if config.encoder == "mae":
-            layers = [MotionAwareEncoderLayer(d, h, f, p, config.mae_attention)
+            layers = [MotionAwareEncoderLayer(d, h, f, p, config.mae_attention, stream)
                       for _ in range(config.encoder_layers)]
         else:
-            layers = [SelfAttentionEncoderLayer(d, h, f, p) for _ in range(config.encoder_layers)]
+            layers = [SelfAttentionEncoderLayer(d, h, f, p, stream)
+                      for _ in range(config.encoder_layers)]
         self.encoder = nn.ModuleList(layers)
         self.neighbor_embedding = nn.Linear(2 * spec.t_obs, d)  # eq. (11)
         if config.decoder == "hid":
             layers = [HierarchicalInteractionLayer(d, h, f, p, config.lambda_min,
                                                    config.lambda_max, config.gate,
-                                                   config.hid_context_norm)
+                                                   config.hid_context_norm, stream, query_key)
                       for _ in range(config.decoder_layers)]
         else:
-            layers = [CrossAttentionDecoderLayer(d, h, f, p) for _ in range(config.decoder_layers)]
+            layers = [CrossAttentionDecoderLayer(d, h, f, p, stream, query_key)
+                      for _ in range(config.decoder_layers)]
         self.decoder = nn.ModuleList(layers)
         self.classifier = nn.Linear(d, 1)  # eq. (20)
         # eq. (22): the trajectory itself ("absolute"), or offsets from the mode ("residual")

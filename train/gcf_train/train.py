@@ -134,7 +134,7 @@ def patience_epochs(train: TrainConfig, steps_per_epoch: int) -> int:
 # what they compute. Everything else (data, budget, recipe, dropout, top-k) is the new run's own.
 WEIGHT_FIELDS = ("encoder", "decoder", "d_model", "heads", "encoder_layers", "decoder_layers",
                  "ffn_mult", "k_modes", "preselect", "gate", "mae_attention", "hid_context_norm",
-                 "regression_head")
+                 "regression_head", "decoder_query_key")
 SCENE_FIELDS = ("t_obs", "t_pred")
 
 

@@ -33,17 +33,30 @@ def masked_softmax(scores: torch.Tensor, key_mask: torch.Tensor | None) -> torch
     return torch.softmax(scores, dim=-1) * key_mask.to(scores.dtype)
 
 
+# How the social decoder's cross-attention projects its queries and keys
+# (``model.decoder_query_key``): one Linear ("linear", every shipped model), or TUTR's two-layer
+# MLP, Linear-ReLU-Linear ("mlp"). Values and the output stay one Linear either way.
+QUERY_KEY_PROJECTIONS = ("linear", "mlp")
+
+
+def _projection(d_model: int, form: str) -> nn.Module:
+    if form == "mlp":
+        return nn.Sequential(nn.Linear(d_model, d_model), nn.ReLU(), nn.Linear(d_model, d_model))
+    return nn.Linear(d_model, d_model)
+
+
 class MultiHeadAttention(nn.Module):
     """Scaled dot-product attention (Vaswani et al.) with an optional key mask [B, N].
 
     Returns the projected output [B, Lq, d] and the attention weights [B, h, Lq, N].
     """
 
-    def __init__(self, d_model: int, heads: int, dropout: float = 0.0) -> None:
+    def __init__(self, d_model: int, heads: int, dropout: float = 0.0,
+                 query_key: str = "linear") -> None:
         super().__init__()
         self.heads = heads
-        self.query = nn.Linear(d_model, d_model)
-        self.key = nn.Linear(d_model, d_model)
+        self.query = _projection(d_model, query_key)
+        self.key = _projection(d_model, query_key)
         self.value = nn.Linear(d_model, d_model)
         self.out = nn.Linear(d_model, d_model)
         self.dropout = Dropout(dropout)

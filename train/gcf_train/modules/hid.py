@@ -9,6 +9,7 @@ from gcf_train.layers.additive import additive_scores
 from gcf_train.layers.dropout import Dropout
 from gcf_train.layers.attention import MultiHeadAttention, masked_softmax, merge_heads, split_heads
 from gcf_train.layers.feedforward import FeedForward
+from gcf_train.layers.residual import add_and_norm
 
 # G^neig as eq. (13) writes it ("none"), or through a LayerNorm onto c_k's scale ("layernorm").
 HID_CONTEXT_NORMS = ("none", "layernorm")
@@ -24,14 +25,17 @@ class HierarchicalInteractionLayer(nn.Module):
     out of a LayerNorm, so without it the shared context can swamp the mode. Both paths use the same cross-attention
     parameters (eqs. 12, 16). Gate (eq. 17) ``g = sigmoid(Linear(c))``, fusion (eq. 18), residual +
     LayerNorm (eq. 19), then the feed-forward block (expansion x2, section 3.1.3).
+    ``stream_dropout`` and ``query_key`` (of the shared cross-attention): as in
+    `CrossAttentionDecoderLayer`.
     """
 
     def __init__(self, d_model: int, heads: int, ffn_mult: int, dropout: float,
                  lambda_min: float, lambda_max: float, gate: str,
-                 context_norm: str = "none") -> None:
+                 context_norm: str = "none", stream_dropout: bool = False,
+                 query_key: str = "linear") -> None:
         super().__init__()
         self.heads = heads
-        self.cross = MultiHeadAttention(d_model, heads, dropout)
+        self.cross = MultiHeadAttention(d_model, heads, dropout, query_key)
         self.context_query = nn.Linear(d_model, d_model)
         self.context_key = nn.Linear(d_model, d_model)
         self.context_norm = nn.LayerNorm(d_model) if context_norm == "layernorm" else nn.Identity()
@@ -40,7 +44,8 @@ class HierarchicalInteractionLayer(nn.Module):
         self.gate = nn.Linear(d_model, 1 if gate == "scalar" else d_model)
         self.norm = nn.LayerNorm(d_model)
         self.dropout = Dropout(dropout)
-        self.ffn = FeedForward(d_model, ffn_mult, dropout)
+        self.ffn = FeedForward(d_model, ffn_mult, dropout, stream_dropout)
+        self.stream_dropout = stream_dropout
 
     @property
     def fusion_weight(self) -> torch.Tensor:
@@ -61,6 +66,6 @@ class HierarchicalInteractionLayer(nn.Module):
         enhanced, enhanced_map = self.cross(modes + self.fusion_weight * context, neighbors, mask)
         gate = torch.sigmoid(self.gate(modes))
         fused = gate * standard + (1.0 - gate) * enhanced
-        x = self.norm(modes + self.dropout(fused))
+        x = add_and_norm(self.norm, self.dropout, modes, fused, self.stream_dropout)
         return self.ffn(x), {BETA: beta, GATE: gate, CROSS_STANDARD: standard_map,
                              CROSS_ENHANCED: enhanced_map}

@@ -11,6 +11,7 @@ from gcf_train.layers.additive import additive_scores, pairwise_additive_scores
 from gcf_train.layers.dropout import Dropout
 from gcf_train.layers.attention import merge_heads, split_heads
 from gcf_train.layers.feedforward import FeedForward
+from gcf_train.layers.residual import add_and_norm
 
 # Readings of eqs. (9)-(10) (see the README's "Choices where the paper is ambiguous"):
 #   literal  - one score per mode, softmax over K, c_k = w_k (v_k + G): eqs. (9)-(10) as printed;
@@ -28,11 +29,11 @@ class MotionAwareEncoderLayer(nn.Module):
     ``G = sum_k alpha_k v^g_k``, per head. Context-aware transformation (eq. 8):
     ``q^ctx = q + G``, ``k^ctx = k + G``, then eqs. (9)-(10) in the reading ``attention`` names
     (`MAE_ATTENTION_FORMS`). Heads are concatenated and projected, then residual + LayerNorm and a
-    feed-forward block.
+    feed-forward block (``stream_dropout``: ``model.dropout_placement``).
     """
 
     def __init__(self, d_model: int, heads: int, ffn_mult: int, dropout: float,
-                 attention: str = "literal") -> None:
+                 attention: str = "literal", stream_dropout: bool = False) -> None:
         super().__init__()
         self.heads, self.attention = heads, attention
         self.global_query = nn.Linear(d_model, d_model)
@@ -44,7 +45,8 @@ class MotionAwareEncoderLayer(nn.Module):
         self.out = nn.Linear(d_model, d_model)
         self.norm = nn.LayerNorm(d_model)
         self.dropout = Dropout(dropout)
-        self.ffn = FeedForward(d_model, ffn_mult, dropout)
+        self.ffn = FeedForward(d_model, ffn_mult, dropout, stream_dropout)
+        self.stream_dropout = stream_dropout
 
     def forward(self, tokens: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """tokens [B, K, d] -> ([B, K, d], maps): ``alpha`` [B, h, K] and, for the literal form,
@@ -69,5 +71,6 @@ class MotionAwareEncoderLayer(nn.Module):
             weight = torch.softmax(scores, dim=-1)  # [B, h, K, K]
             mixed = weight @ v + context  # sum_j a_kj (v_j + G), as rows sum to 1
             maps = {CONTEXT_ATTENTION: weight}
-        x = self.norm(tokens + self.dropout(self.out(merge_heads(mixed))))
+        x = add_and_norm(self.norm, self.dropout, tokens, self.out(merge_heads(mixed)),
+                         self.stream_dropout)
         return self.ffn(x), {ALPHA: alpha, **maps}

@@ -8,23 +8,28 @@ from gcf_rt.contract import CROSS_STANDARD, SELF_ATTENTION
 from gcf_train.layers.attention import MultiHeadAttention
 from gcf_train.layers.dropout import Dropout
 from gcf_train.layers.feedforward import FeedForward
+from gcf_train.layers.residual import add_and_norm
 
 
 class CrossAttentionDecoderLayer(nn.Module):
-    """Queries attend to (masked) keys, residual + LayerNorm, then the feed-forward block."""
+    """Queries attend to (masked) keys, residual + LayerNorm, then the feed-forward block.
+    ``stream_dropout`` and ``query_key``: ``model.dropout_placement`` and
+    ``model.decoder_query_key``."""
 
-    def __init__(self, d_model: int, heads: int, ffn_mult: int, dropout: float) -> None:
+    def __init__(self, d_model: int, heads: int, ffn_mult: int, dropout: float,
+                 stream_dropout: bool = False, query_key: str = "linear") -> None:
         super().__init__()
-        self.cross = MultiHeadAttention(d_model, heads, dropout)
+        self.cross = MultiHeadAttention(d_model, heads, dropout, query_key)
         self.norm = nn.LayerNorm(d_model)
         self.dropout = Dropout(dropout)
-        self.ffn = FeedForward(d_model, ffn_mult, dropout)
+        self.ffn = FeedForward(d_model, ffn_mult, dropout, stream_dropout)
+        self.stream_dropout = stream_dropout
 
     def forward(self, modes: torch.Tensor, neighbors: torch.Tensor,
                 mask: torch.Tensor | None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """modes [B, M, d], neighbors [B, N, d], mask [B, N] -> [B, M, d], {"cross_standard"}."""
         attended, weights = self.cross(modes, neighbors, mask)
-        x = self.norm(modes + self.dropout(attended))
+        x = add_and_norm(self.norm, self.dropout, modes, attended, self.stream_dropout)
         return self.ffn(x), {CROSS_STANDARD: weights}
 
 
