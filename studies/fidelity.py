@@ -17,6 +17,10 @@ with some switches, in this order (zara1 first, then univ):
    (``model.dropout_placement=stream``) or its social decoder's MLP query/key projections
    (``model.decoder_query_key=mlp``).
 
+On eth (``--only eth``), beside the chosen recipe: ``plain-raw-tutr-eth-stretch``, TUTR's eth-only
+stretch of the training targets (``train.target_stretch=[1.9, 0.4]``), a test-informed trick
+measured on test (``--test eth``) and never chosen.
+
 Points after the first two are planned once the points they build on have finished. A finished point leaves
 ``studies/results/fidelity/<point>.json`` (its validation curve and best epoch), so a rerun skips
 it; an unfinished one resumes from its ``runs/fidelity/<point>/last.pt``. Test is read once, at
@@ -78,6 +82,10 @@ TUTR_STEPS = 9_400
 # each LayerNorm, and two-layer MLP query/key projections in the social decoder.
 TUTR_LAYERS = {"stream": ['model.dropout_placement="stream"'],
                "mlp-qk": ['model.decoder_query_key="mlp"']}
+# TUTR's train.py stretches eth's training targets by 1.9 along and 0.4 across their heading,
+# on eth alone, because eth's test walkers are faster: a test-informed trick. Measured on test to
+# say how much of TUTR's published eth figure it makes; never chosen, never shipped.
+TEST_INFORMED = {"eth": ("tutr-eth-stretch", ["train.target_stretch=[1.9, 0.4]"])}
 
 
 class Point(NamedTuple):
@@ -130,7 +138,7 @@ def plan(scene: str) -> list[Point]:
     each alone on the chosen recipe."""
     preset = f"{scene}-edge"
     if scene not in SCENES:  # a scene the recipe was not chosen on: the chosen recipe alone
-        return [Point(preset, "gcf", CHOSEN, BANKS[CHOSEN])]
+        return [Point(preset, "gcf", CHOSEN, BANKS[CHOSEN])] + test_informed(scene)
     today = Point(preset, "gcf", "today", TODAY)
     plain, tutr = (Point(preset, "gcf", tag, sets) for tag, sets in BANKS.items())
     points = [today, plain]
@@ -148,6 +156,14 @@ def plan(scene: str) -> list[Point]:
                             + [f"train.epochs={tutr_epochs(n_train)}"]))
     return points + [Point(preset, "gcf", f"{CHOSEN}-{tag}", BANKS[CHOSEN] + sets)
                      for tag, sets in TUTR_LAYERS.items()]
+
+
+def test_informed(scene: str) -> list[Point]:
+    """The scene's `TEST_INFORMED` point on the chosen recipe, if it has one."""
+    if scene not in TEST_INFORMED:
+        return []
+    tag, sets = TEST_INFORMED[scene]
+    return [Point(f"{scene}-edge", "gcf", f"{CHOSEN}-{tag}", BANKS[CHOSEN] + sets)]
 
 
 def train_point(point: Point) -> str:
@@ -243,8 +259,9 @@ def rows(scene: str) -> list[tuple[Point, dict]]:
 
 
 def chosen(scene: str) -> Point | None:
-    """The finished point with the lowest validation minFDE."""
-    done = rows(scene)
+    """The finished point with the lowest validation minFDE, of those that may be chosen."""
+    informed = {p.name for p in test_informed(scene)}
+    done = [(p, r) for p, r in rows(scene) if p.name not in informed]
     return min(done, key=lambda pr: best_validation(pr[1])["minFDE"])[0] if done else None
 
 
@@ -256,11 +273,13 @@ def table(scene: str) -> str:
     lines = [f"### {scene} (validation, {len(done)} of the planned points finished)", "",
              "| point | switches | val minADE | val minFDE | vs today | best epoch / run |",
              "|---|---|---|---|---|---|"]
+    informed = {p.name for p in test_informed(scene)}
     for p, r in done:
         best = best_validation(r)
         delta = (f"{100 * (best['minFDE'] / base['minFDE'] - 1):+.1f} %" if base else "")
         switches = " ".join(f"`{o}`" for o in p.overrides) or "(the preset)"
-        lines.append(f"| {p.name} | {switches} | {best['minADE']:.4f} | {best['minFDE']:.4f} | "
+        label = p.name + (" (test-informed: never chosen)" if p.name in informed else "")
+        lines.append(f"| {label} | {switches} | {best['minADE']:.4f} | {best['minFDE']:.4f} | "
                      f"{delta} | {best['epoch']} / {r['epochs']} |")
     tests = [(p, json.loads(test_path(p.name).read_text())) for p, _ in done
              if test_path(p.name).is_file()]
@@ -301,12 +320,14 @@ def read_test_once(point: Point) -> None:
 
 
 def read_test(scene: str) -> None:
-    """Test, once: the chosen point and the baseline."""
+    """Test, once: the chosen point and the baseline, and a test-informed point (measured, never
+    chosen)."""
     best = chosen(scene)
     if best is None:
         raise SystemExit(f"{scene}: no finished point to test")
     for point in {best.name: best, f"{scene}-edge-gcf-today": Point(f"{scene}-edge", "gcf",
-                                                                    "today", TODAY)}.values():
+                                                                    "today", TODAY),
+                  **{p.name: p for p in test_informed(scene)}}.values():
         read_test_once(point)
 
 
@@ -355,7 +376,7 @@ def main() -> None:
     parser.add_argument("--no-start-after", metavar="HH:MM", help="UTC time after which no "
                         "run starts (a rerun resumes)")
     parser.add_argument("--summary", action="store_true", help="only write the table")
-    parser.add_argument("--test", metavar="SCENE", choices=SCENES,
+    parser.add_argument("--test", metavar="SCENE", choices=(*SCENES, *TEST_INFORMED),
                         help="read test once for the scene's chosen point and its baseline")
     parser.add_argument("--pairs", nargs="*", choices=ZOO_SCENES, metavar="SCENE",
                         help="GCF and Base on the chosen recipe, 3 seeds each, test read once")

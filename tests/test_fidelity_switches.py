@@ -246,3 +246,20 @@ def test_the_studys_tutr_optimisation_keys_are_the_preset(tmp_path, monkeypatch)
     assert last.tag == "tutr-raw-abs-tutr-opt" and "train.epochs=42" in last.overrides
     assert last.overrides[:4] == fidelity.BANKS["tutr-raw"] + fidelity.ABSOLUTE
     assert fidelity.chosen("zara1").tag == "tutr-raw-abs"
+
+
+def test_tutrs_eth_stretch_is_measured_but_never_chosen(tmp_path, monkeypatch):
+    """TUTR's eth-only target stretch is planned on eth alone and, being test-informed, is never
+    the chosen point, even where validation would prefer it."""
+    from studies import fidelity
+
+    monkeypatch.setattr(fidelity, "RECORDS", tmp_path / "records")
+    chosen_point, informed = fidelity.plan("eth")
+    assert informed.tag == "plain-raw-tutr-eth-stretch"
+    assert load_config("eth-edge", informed.overrides).train.target_stretch == [1.9, 0.4]
+    assert [p.tag for p in fidelity.plan("zara2")] == ["plain-raw"]
+    for point, fde in ((chosen_point, 0.33), (informed, 0.30)):
+        fidelity.runner.write_record(fidelity.record_path(point.name), {
+            "val_curve": [{"epoch": 1, "minADE": 0.2, "minFDE": fde}], "epochs": 1})
+    assert fidelity.chosen("eth") == chosen_point
+    assert "(test-informed: never chosen)" in fidelity.table("eth")

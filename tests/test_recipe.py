@@ -112,6 +112,27 @@ def test_normal_augmentation_has_the_configured_spread():
     assert uniform.min() >= 0.95 and uniform.max() <= 1.05
 
 
+def test_the_target_stretch_scales_the_targets_axes_and_no_preset_sets_it():
+    """TUTR's eth-only stretch (train.target_stretch): the target's history and future per axis
+    of its frame, the neighbours untouched; identity by default, in every shipped preset."""
+    from gcf_train.train import batch_tensors
+
+    config = load_config(CONFIGS / "smoke.toml")
+    scenes = load_split(config.data, config.scene, "train")
+    index, scale = np.arange(4), np.full(4, 1.1)
+    plain = batch_tensors(scenes, index, scale, torch.device("cpu"))
+    stretched = batch_tensors(scenes, index, scale, torch.device("cpu"), [1.9, 0.4])
+    for i in (0, 3):  # target history, target future
+        torch.testing.assert_close(stretched[i], plain[i] * torch.tensor([1.9, 0.4]))
+    for i in (1, 2):  # neighbours and their mask
+        assert torch.equal(stretched[i], plain[i])
+    for preset in sorted(p.stem for p in CONFIGS.glob("*.toml")):
+        assert load_config(preset).train.target_stretch == [1.0, 1.0], preset
+    for bad in ("[1.9]", "[1.9, 0.0]", '["a", 1.0]'):
+        with pytest.raises(GcfError, match="train.target_stretch="):
+            load_config(CONFIGS / "smoke.toml", [f"train.target_stretch={bad}"])
+
+
 @pytest.mark.parametrize("override, message", [
     ("train.lr_schedule=linear", "train.lr_schedule='linear' is not one of"),
     ("train.precision=fp16", "train.precision='fp16' is not one of"),

@@ -210,6 +210,11 @@ class TrainConfig:
     # Scale augmentation (section 3.1.3): "uniform" on 1 +- scale_aug, or "normal" N(1, scale_aug^2).
     scale_aug: float = 0.05
     scale_aug_dist: str = "uniform"
+    # The training target's history and future stretched along and across its heading (frame
+    # axes x, y). TUTR's train.py does this on eth alone, with [1.9, 0.4], because eth's test
+    # walkers are faster than its training ones: a test-informed trick, kept for studies/ to
+    # measure; no preset sets it.
+    target_stretch: list[float] = field(default_factory=lambda: [1.0, 1.0])
     # Motion-mode bank (eq. 1, modes.py): what k-means clusters. "plain": the training futures
     # in their target frames (the paper's bank, its section 2.1.3); "tutr-shifted": those plus
     # TUTR's six time-shifted windows of each track (history then future), each re-normalised to
@@ -260,6 +265,9 @@ class TrainConfig:
                   "patience": self.patience >= 0, "patience_steps": self.patience_steps >= 0,
                   "min_epochs": self.min_epochs >= 0,
                   "scale_aug": 0 <= self.scale_aug < 1,
+                  "target_stretch": (len(self.target_stretch) == 2
+                                     and all(isinstance(f, (int, float)) and f > 0
+                                             for f in self.target_stretch)),
                   "l2sp_weight": self.l2sp_weight >= 0,
                   "threads": self.threads >= 1,
                   # an even window has no centre, so it would shift the smoothed path in time

@@ -12,7 +12,7 @@ import time
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -83,15 +83,17 @@ def augmentation_scales(train: TrainConfig, rng: np.random.Generator, n: int) ->
     return 1.0 + rng.uniform(-train.scale_aug, train.scale_aug, n)
 
 
-def batch_tensors(scenes: Scenes, index: np.ndarray, scale: np.ndarray,
-                  device: torch.device) -> list[torch.Tensor]:
-    """Normalised, scale-augmented tensors of some scenes, on ``device``."""
+def batch_tensors(scenes: Scenes, index: np.ndarray, scale: np.ndarray, device: torch.device,
+                  target_stretch: Sequence[float] = (1.0, 1.0)) -> list[torch.Tensor]:
+    """Normalised, scale-augmented tensors of some scenes, on ``device``; the target's history
+    and future also stretched per axis of its frame by ``target_stretch`` (along, across)."""
     norm = normalize(scenes.take(index))
     s = scale.astype(np.float32)
-    return [torch.from_numpy(a).to(device) for a in (norm.target_obs * s[:, None, None],
+    target = s[:, None, None] * np.asarray(target_stretch, np.float32)
+    return [torch.from_numpy(a).to(device) for a in (norm.target_obs * target,
                                                      norm.neighbor_obs * s[:, None, None, None],
                                                      norm.neighbor_mask,
-                                                     norm.target_future * s[:, None, None])]
+                                                     norm.target_future * target)]
 
 
 # The budget, and settings that change how a step is computed but not the recipe.
@@ -230,8 +232,8 @@ def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
 
 
 def _train_epoch(model, state: RunState, objective, distiller: DistillationLoss | None,
-                 penalty: finetune_guards.L2SP | None, data: Scenes, config: RunConfig, epoch: int, sampler: dist.EpochSampler,
-                 world: dist.World, device: torch.device,
+                 penalty: finetune_guards.L2SP | None, data: Scenes, config: RunConfig,
+                 epoch: int, sampler: dist.EpochSampler, world: dist.World, device: torch.device,
                  on_batch: Callable[[int, float], None]) -> dict[str, float]:
     model.train()
     core, optimizer = state.core, state.optimizer
@@ -248,7 +250,8 @@ def _train_epoch(model, state: RunState, objective, distiller: DistillationLoss 
         batch_sums = np.zeros(3)
         for i, part in enumerate(chunks):
             rows = mine[part]
-            obs, nbr, mask, future = batch_tensors(data, batch[rows], scale[rows], device)
+            obs, nbr, mask, future = batch_tensors(data, batch[rows], scale[rows], device,
+                                                   config.train.target_stretch)
             distances = mode_distances(future, core.modes)
             # DDP all-reduces the gradients on the last pass only.
             last = i == len(chunks) - 1
