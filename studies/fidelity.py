@@ -219,10 +219,6 @@ def final_point(scene: str, variant: str = "gcf", seed: int = 0) -> Point:
                  BANKS[CHOSEN] + seeded)
 
 
-def zoo_point(scene: str) -> Point:
-    return final_point(scene)
-
-
 def pair_points(scene: str) -> list[Point]:
     """GCF and Base on the chosen recipe, seed by seed (the paper's comparison, sec. 3)."""
     return [final_point(scene, v, seed) for seed in SEEDS for v in PAIR]
@@ -336,7 +332,7 @@ def publish_zoo() -> dict:
     (then ``python scripts/model_card_tables.py`` puts it in the `pedestrian` card)."""
     finished, owed = {}, []
     for scene in ZOO_SCENES:
-        point = zoo_point(scene)
+        point = final_point(scene)
         read_test_once(point)
         record = load(point.name)
         if record is None or not test_path(point.name).is_file():
@@ -387,7 +383,7 @@ def main() -> None:
     if args.test:
         read_test(args.test)
     elif args.zoo:
-        run(lambda: [zoo_point(s) for s in scenes], args.no_start_after)
+        run(lambda: [final_point(s) for s in scenes], args.no_start_after)
         publish_zoo()
     elif args.pairs:
         run(lambda: [p for s in args.pairs for p in pair_points(s)], args.no_start_after)

@@ -5,6 +5,7 @@ different recordings never meet. Built splits are cached as arrays (see `cache`)
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 from pathlib import Path
 from typing import Callable
@@ -40,12 +41,16 @@ def recordings(config: DataConfig, split: str) -> tuple[list[str], Callable[[str
 
 
 def _synth_name(scenario: str, seed: int, duration_s: float) -> str:
+    return f"synth:{scenario}:{seed}:{duration_s}:{_simulator_version()}"
+
+
+@functools.cache
+def _simulator_version() -> str:
+    """The simulator's own source, hashed once a process: part of every recording's name, so
+    that a changed generator can never be served from a cache built by an older one."""
     from gcf_train.data import synth
 
-    # The simulator's own source is part of the name, so that a changed generator can never be
-    # served from a cache built by an older one.
-    version = hashlib.sha256(Path(synth.__file__).read_bytes()).hexdigest()[:12]
-    return f"synth:{scenario}:{seed}:{duration_s}:{version}"
+    return hashlib.sha256(Path(synth.__file__).read_bytes()).hexdigest()[:12]
 
 
 def _read_synth(name: str) -> TrackTable:
