@@ -15,7 +15,8 @@ with some switches, in this order (zara1 first, then univ):
    batch 128, about 9.4k steps, every epoch run; ``zara1-edge-tutr-opt.toml``);
 6. ``plain-raw-stream`` and ``plain-raw-mlp-qk``: the chosen recipe with TUTR's dropout placement
    (``model.dropout_placement=stream``) or its social decoder's MLP query/key projections
-   (``model.decoder_query_key=mlp``).
+   (``model.decoder_query_key=mlp``);
+7. ``plain-raw-k<K>``: the chosen recipe with a bigger bank (``model.k_modes``, `BANK_SIZES`).
 
 On eth (``--only eth``), beside the chosen recipe: ``plain-raw-tutr-eth-stretch``, TUTR's eth-only
 stretch of the training targets (``train.target_stretch=[1.9, 0.4]``), a test-informed trick
@@ -82,6 +83,12 @@ TUTR_STEPS = 9_400
 # each LayerNorm, and two-layer MLP query/key projections in the social decoder.
 TUTR_LAYERS = {"stream": ['model.dropout_placement="stream"'],
                "mlp-qk": ['model.decoder_query_key="mlp"']}
+# Bigger banks on the chosen recipe (model.k_modes; the presets' K is TUTR's per scene): the bank
+# probe puts the closest mode nearer with every K (zara1 validation 0.341 m at 70, 0.316 at 100,
+# 0.297 at 130), while the classifier has more to choose among. Pre-selection keeps the encoder on
+# 30 modes, so K costs little: the embedding and the pre-scorer, about 2 % of a d = 64 model
+# per 30 modes more.
+BANK_SIZES = {"zara1": (100, 130), "univ": (70, 100)}
 # TUTR's train.py stretches eth's training targets by 1.9 along and 0.4 across their heading,
 # on eth alone, because eth's test walkers are faster: a test-informed trick. Measured on test to
 # say how much of TUTR's published eth figure it makes; never chosen, never shipped.
@@ -134,8 +141,8 @@ def plan(scene: str) -> list[Point]:
     absolute head once plain-raw finished (the paper's bank and eq. 22 as written: the point that
     tells most, so it runs before the second bank), tutr-raw, tutr-raw's absolute head if
     tutr-raw beats plain-raw on validation, then TUTR's optimisation on the best of them all once
-    they finished (each chosen on validation minFDE), and TUTR's layer details (`TUTR_LAYERS`),
-    each alone on the chosen recipe."""
+    they finished (each chosen on validation minFDE), TUTR's layer details (`TUTR_LAYERS`),
+    each alone on the chosen recipe, and bigger banks on it (`BANK_SIZES`)."""
     preset = f"{scene}-edge"
     if scene not in SCENES:  # a scene the recipe was not chosen on: the chosen recipe alone
         return [Point(preset, "gcf", CHOSEN, BANKS[CHOSEN])] + test_informed(scene)
@@ -154,8 +161,10 @@ def plan(scene: str) -> list[Point]:
         best = min(points, key=lambda p: best_validation(records[p.name])["minFDE"])
         points.append(Point(preset, "gcf", f"{best.tag}-tutr-opt", best.overrides + TUTR_OPT
                             + [f"train.epochs={tutr_epochs(n_train)}"]))
-    return points + [Point(preset, "gcf", f"{CHOSEN}-{tag}", BANKS[CHOSEN] + sets)
-                     for tag, sets in TUTR_LAYERS.items()]
+    points += [Point(preset, "gcf", f"{CHOSEN}-{tag}", BANKS[CHOSEN] + sets)
+               for tag, sets in TUTR_LAYERS.items()]
+    return points + [Point(preset, "gcf", f"{CHOSEN}-k{k}", BANKS[CHOSEN] + [f"model.k_modes={k}"])
+                     for k in BANK_SIZES.get(scene, ())]
 
 
 def test_informed(scene: str) -> list[Point]:

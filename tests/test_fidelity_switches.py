@@ -216,11 +216,13 @@ def test_the_studys_tutr_optimisation_keys_are_the_preset(tmp_path, monkeypatch)
 
     monkeypatch.setattr(fidelity, "RECORDS", tmp_path / "records")
     monkeypatch.setattr(fidelity, "RUNS", tmp_path / "runs")
-    layers = ["plain-raw-stream", "plain-raw-mlp-qk"]  # TUTR's layer details: always planned
-    tags = lambda: [p.tag for p in fidelity.plan("zara1")][:-2]  # noqa: E731
-    assert [p.tag for p in fidelity.plan("zara1")][-2:] == layers
-    assert load_config("zara1-edge", fidelity.plan("zara1")[-1].overrides).model \
+    # TUTR's layer details and bigger banks: always planned, last
+    layers = ["plain-raw-stream", "plain-raw-mlp-qk", "plain-raw-k100", "plain-raw-k130"]
+    tags = lambda: [p.tag for p in fidelity.plan("zara1")][:-4]  # noqa: E731
+    assert [p.tag for p in fidelity.plan("zara1")][-4:] == layers
+    assert load_config("zara1-edge", fidelity.plan("zara1")[-3].overrides).model \
         .decoder_query_key == "mlp"
+    assert load_config("zara1-edge", fidelity.plan("zara1")[-1].overrides).model.k_modes == 130
     assert tags() == ["today", "plain-raw", "tutr-raw"]
 
     def finish(tag: str, fde: float) -> None:
