@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import fcntl
 import json
+import os
 import subprocess
 import sys
 import time
@@ -39,8 +40,10 @@ def write_record(path: Path, record: object) -> Path:
 @contextmanager
 def claimed(lock_path: Path) -> Iterator[bool]:
     """Whether this process now holds ``lock_path``'s lock, held until the block ends: two studies
-    started side by side each train a different run. The kernel drops the lock when its process
-    dies, so a run cut off is free to resume, with no stale file to clean up."""
+    started side by side each train a different run. The commands `run_logged` starts meanwhile
+    share it, so a training whose study was killed still holds its run. The kernel drops the lock
+    when the last of them dies, so a run cut off is free to resume, with no stale file to clean
+    up."""
     lock_path.parent.mkdir(parents=True, exist_ok=True)
     with lock_path.open("a") as lock:
         try:
@@ -48,6 +51,7 @@ def claimed(lock_path: Path) -> Iterator[bool]:
         except BlockingIOError:
             yield False
             return
+        os.set_inheritable(lock.fileno(), True)
         yield True
 
 
@@ -67,8 +71,9 @@ def run_logged(commands: Iterable[list[str]], log_path: Path) -> float:
     with log_path.open("a") as log:
         for command in commands:
             interpreter = [sys.executable] if command[0] == "python" else [command[0]]
+            # close_fds=False passes only descriptors marked inheritable: a `claimed` lock
             subprocess.run(interpreter + command[1:], check=True, cwd=ROOT, stdout=log,
-                           stderr=subprocess.STDOUT)
+                           stderr=subprocess.STDOUT, close_fds=False)
     return time.time() - tic
 
 

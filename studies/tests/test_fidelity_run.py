@@ -1,9 +1,13 @@
 """Two fidelity studies started side by side train different runs: a run another process holds is
-skipped, and its lock is gone as soon as its holder is."""
+skipped, a training outlives its killed study with the lock, and the lock is gone as soon as the
+last of them is."""
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
+import time
 
 from studies import fidelity, runner
 
@@ -23,6 +27,41 @@ def test_a_held_lock_is_refused_until_its_holder_ends(tmp_path):
         holder.wait()
     with runner.claimed(lock) as mine:  # killed, not cleaned up: the kernel freed it
         assert mine
+
+
+def test_a_training_keeps_its_runs_lock_when_its_study_is_killed(tmp_path):
+    """The study holds the lock while `run_logged` runs its training; killing the study alone
+    leaves the orphaned training holding it, so no second study starts the same run."""
+    lock, pid_file = tmp_path / "run.lock", tmp_path / "child.pid"
+    study = subprocess.Popen([sys.executable, "-c", (
+        "import sys, pathlib; from studies import runner\n"
+        "with runner.claimed(pathlib.Path(sys.argv[1])) as mine:\n"
+        "    assert mine\n"
+        "    runner.run_logged([['python', '-c', 'import os, sys, time; "
+        "open(sys.argv[1], \"w\").write(str(os.getpid())); time.sleep(60)', sys.argv[2]]],"
+        " pathlib.Path(sys.argv[3]))\n"), str(lock), str(pid_file), str(tmp_path / "log")],
+        cwd=runner.ROOT)
+    child = None
+    try:
+        for _ in range(200):
+            if pid_file.is_file() and pid_file.read_text():
+                break
+            time.sleep(0.05)
+        child = int(pid_file.read_text())
+        study.kill()
+        study.wait()
+        with runner.claimed(lock) as mine:
+            assert not mine  # the orphaned training holds it
+    finally:
+        study.kill()
+        if child is not None:
+            os.kill(child, signal.SIGKILL)
+    for _ in range(100):  # free once the kernel has ended the child
+        with runner.claimed(lock) as mine:
+            if mine:
+                break
+        time.sleep(0.05)
+    assert mine
 
 
 def test_the_study_trains_the_first_point_no_other_process_holds(tmp_path, monkeypatch):
