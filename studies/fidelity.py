@@ -86,8 +86,8 @@ TUTR_LAYERS = {"stream": ['model.dropout_placement="stream"'],
 # Bigger banks on the chosen recipe (model.k_modes; the presets' K is TUTR's per scene): the bank
 # probe puts the closest mode nearer with every K (zara1 validation 0.341 m at 70, 0.316 at 100,
 # 0.297 at 130), while the classifier has more to choose among. Pre-selection keeps the encoder on
-# 30 modes, so K costs little: the embedding and the pre-scorer, about 2 % of a d = 64 model
-# per 30 modes more.
+# 30 modes, so K costs little: the embedding and the pre-scorer, 6.0 MFLOP per agent at K = 70,
+# 6.4 at 100, 6.8 at 130 (torch's FLOP counter, zara1-edge).
 BANK_SIZES = {"zara1": (100, 130), "univ": (70, 100)}
 # TUTR's train.py stretches eth's training targets by 1.9 along and 0.4 across their heading,
 # on eth alone, because eth's test walkers are faster: a test-informed trick. Measured on test to
