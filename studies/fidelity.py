@@ -26,7 +26,8 @@ Points after the first two are planned once the points they build on have finish
 ``studies/results/fidelity/<point>.json`` (its validation curve and best epoch), so a rerun skips
 it; an unfinished one resumes from its ``runs/fidelity/<point>/last.pt``. Test is read once, at
 the end, for the chosen point and the baseline only (``--test``), into ``<point>.test.json``;
-a second read is refused.
+a second read is refused. Once the chosen recipe has seeds, another point is chosen over it only
+beyond their validation spread (`chosen`).
 
     python -m studies.fidelity                          # run what is missing, in order
     python -m studies.fidelity --only zara1             # one scene
@@ -263,11 +264,27 @@ def rows(scene: str) -> list[tuple[Point, dict]]:
     return [(p, load(p.name)) for p in plan(scene) if load(p.name)]
 
 
+def seed_spread(scene: str) -> float:
+    """The range of the chosen recipe's validation minFDE over GCF's finished seeds (0 with
+    fewer than two)."""
+    fdes = [best_validation(r)["minFDE"] for r in
+            (load(final_point(scene, "gcf", seed).name) for seed in SEEDS) if r]
+    return max(fdes) - min(fdes) if len(fdes) > 1 else 0.0
+
+
 def chosen(scene: str) -> Point | None:
-    """The finished point with the lowest validation minFDE, of those that may be chosen."""
+    """The finished point with the lowest validation minFDE, of those that may be chosen; once
+    the chosen recipe has seeds, another point must beat it by more than their spread."""
     informed = {p.name for p in test_informed(scene)}
     done = [(p, r) for p, r in rows(scene) if p.name not in informed]
-    return min(done, key=lambda pr: best_validation(pr[1])["minFDE"])[0] if done else None
+    if not done:
+        return None
+    fde = {p.name: best_validation(r)["minFDE"] for p, r in done}
+    best = min(done, key=lambda pr: fde[pr[0].name])[0]
+    recipe = final_point(scene)
+    if recipe.name in fde and fde[best.name] > fde[recipe.name] - seed_spread(scene):
+        return recipe
+    return best
 
 
 def table(scene: str) -> str:

@@ -265,3 +265,27 @@ def test_tutrs_eth_stretch_is_measured_but_never_chosen(tmp_path, monkeypatch):
             "val_curve": [{"epoch": 1, "minADE": 0.2, "minFDE": fde}], "epochs": 1})
     assert fidelity.chosen("eth") == chosen_point
     assert "(test-informed: never chosen)" in fidelity.table("eth")
+
+
+def test_a_point_is_chosen_over_the_recipe_only_beyond_its_seed_spread(tmp_path, monkeypatch):
+    """Once the chosen recipe has seeds, a point whose validation gain is inside their spread
+    is not chosen over it (zara1's MLP q/k: 0.3411 against 0.3423, seeds 0.342-0.346); one beyond
+    it is (univ's K = 70: 0.2990 against 0.3052, seeds 0.3051-0.3058)."""
+    from studies import fidelity
+
+    monkeypatch.setattr(fidelity, "RECORDS", tmp_path / "records")
+
+    def finish(name: str, fde: float) -> None:
+        fidelity.runner.write_record(fidelity.record_path(name), {
+            "val_curve": [{"epoch": 1, "minADE": 0.2, "minFDE": fde}], "epochs": 1})
+
+    finish("zara1-edge-gcf-plain-raw", 0.3423)
+    finish("zara1-edge-gcf-plain-raw-mlp-qk", 0.3411)
+    assert fidelity.chosen("zara1").tag == "plain-raw-mlp-qk"  # no seeds yet: lowest wins
+    finish("zara1-edge-gcf-plain-raw-s1", 0.3462)
+    assert fidelity.seed_spread("zara1") == pytest.approx(0.0039)
+    assert fidelity.chosen("zara1").tag == "plain-raw"
+    finish("univ-edge-gcf-plain-raw", 0.3052)
+    finish("univ-edge-gcf-plain-raw-s1", 0.3058)
+    finish("univ-edge-gcf-plain-raw-k70", 0.2990)
+    assert fidelity.chosen("univ").tag == "plain-raw-k70"
