@@ -162,18 +162,20 @@ def plan(scene: str) -> list[Point]:
         best = min(points, key=lambda p: best_validation(records[p.name])["minFDE"])
         points.append(Point(preset, "gcf", f"{best.tag}-tutr-opt", best.overrides + TUTR_OPT
                             + [f"train.epochs={tutr_epochs(n_train)}"]))
-    points += [Point(preset, "gcf", f"{CHOSEN}-{tag}", BANKS[CHOSEN] + sets)
-               for tag, sets in TUTR_LAYERS.items()]
-    return points + [Point(preset, "gcf", f"{CHOSEN}-k{k}", BANKS[CHOSEN] + [f"model.k_modes={k}"])
+    points += [on_recipe(scene, tag, sets) for tag, sets in TUTR_LAYERS.items()]
+    return points + [on_recipe(scene, f"k{k}", [f"model.k_modes={k}"])
                      for k in BANK_SIZES.get(scene, ())]
+
+
+def on_recipe(scene: str, tag: str, sets: list[str]) -> Point:
+    """GCF on the chosen recipe with ``scene`` held out and ``sets`` on top, as
+    ``<scene>-edge-gcf-plain-raw-<tag>``."""
+    return Point(f"{scene}-edge", "gcf", f"{CHOSEN}-{tag}", BANKS[CHOSEN] + sets)
 
 
 def test_informed(scene: str) -> list[Point]:
     """The scene's `TEST_INFORMED` point on the chosen recipe, if it has one."""
-    if scene not in TEST_INFORMED:
-        return []
-    tag, sets = TEST_INFORMED[scene]
-    return [Point(f"{scene}-edge", "gcf", f"{CHOSEN}-{tag}", BANKS[CHOSEN] + sets)]
+    return [on_recipe(scene, *TEST_INFORMED[scene])] if scene in TEST_INFORMED else []
 
 
 def train_point(point: Point) -> str:
