@@ -16,7 +16,9 @@ with some switches, in this order (zara1 first, then univ):
 6. ``plain-raw-stream`` and ``plain-raw-mlp-qk``: the chosen recipe with TUTR's dropout placement
    (``model.dropout_placement=stream``) or its social decoder's MLP query/key projections
    (``model.decoder_query_key=mlp``);
-7. ``plain-raw-k<K>``: the chosen recipe with a bigger bank (``model.k_modes``, `BANK_SIZES`).
+7. ``plain-raw-k<K>``: the chosen recipe with a bigger bank (``model.k_modes``, `BANK_SIZES`);
+8. ``plain-raw-aug15``, ``plain-raw-ep120`` and ``plain-raw-ema``: the chosen recipe with a
+   wider scale augmentation, a longer cosine schedule or a weight average (`TRAINING_DETAILS`).
 
 On eth (``--only eth``), beside the chosen recipe: ``plain-raw-tutr-eth-stretch``, TUTR's eth-only
 stretch of the training targets (``train.target_stretch=[1.9, 0.4]``), a test-informed trick
@@ -90,6 +92,16 @@ TUTR_LAYERS = {"stream": ['model.dropout_placement="stream"'],
 # 30 modes, so K costs little: the embedding and the pre-scorer, 6.0 MFLOP per agent at K = 70,
 # 6.4 at 100, 6.8 at 130 (torch's FLOP counter, zara1-edge).
 BANK_SIZES = {"zara1": (100, 130), "univ": (70, 100)}
+# Two training details on the chosen recipe. A wider scale augmentation (N(1, 0.15^2) against
+# TUTR's N(1, 0.05^2)): the held-out walkers of zara1 and eth are faster than the training ones
+# (accuracy-v2.md), and a wider spread of speeds in training is the remedy that needs no look at
+# them. A longer cosine schedule (120 epochs, patience 24): the chosen recipe's best epoch is
+# 70 of 80 on zara1 and the MLP q/k point's 80 of 80, still improving as the rate decays. An
+# exponential moving average of the weights (decay 0.999 per step: about 9 of zara1's epochs of
+# 112 steps), which smooths the epoch-to-epoch noise that validation selects on.
+TRAINING_DETAILS = {"aug15": ["train.scale_aug=0.15"],
+                    "ep120": ["train.epochs=120", "train.patience=24"],
+                    "ema": ["train.ema_decay=0.999"]}
 # TUTR's train.py stretches eth's training targets by 1.9 along and 0.4 across their heading,
 # on eth alone, because eth's test walkers are faster: a test-informed trick. Measured on test to
 # say how much of TUTR's published eth figure it makes; never chosen, never shipped.
@@ -143,7 +155,8 @@ def plan(scene: str) -> list[Point]:
     tells most, so it runs before the second bank), tutr-raw, tutr-raw's absolute head if
     tutr-raw beats plain-raw on validation, then TUTR's optimisation on the best of them all once
     they finished (each chosen on validation minFDE), TUTR's layer details (`TUTR_LAYERS`),
-    each alone on the chosen recipe, and bigger banks on it (`BANK_SIZES`)."""
+    each alone on the chosen recipe, bigger banks on it (`BANK_SIZES`) and two training details
+    (`TRAINING_DETAILS`)."""
     preset = f"{scene}-edge"
     if scene not in SCENES:  # a scene the recipe was not chosen on: the chosen recipe alone
         return [Point(preset, "gcf", CHOSEN, BANKS[CHOSEN])] + test_informed(scene)
@@ -163,8 +176,9 @@ def plan(scene: str) -> list[Point]:
         points.append(Point(preset, "gcf", f"{best.tag}-tutr-opt", best.overrides + TUTR_OPT
                             + [f"train.epochs={tutr_epochs(n_train)}"]))
     points += [on_recipe(scene, tag, sets) for tag, sets in TUTR_LAYERS.items()]
-    return points + [on_recipe(scene, f"k{k}", [f"model.k_modes={k}"])
-                     for k in BANK_SIZES.get(scene, ())]
+    points += [on_recipe(scene, f"k{k}", [f"model.k_modes={k}"])
+               for k in BANK_SIZES.get(scene, ())]
+    return points + [on_recipe(scene, tag, sets) for tag, sets in TRAINING_DETAILS.items()]
 
 
 def on_recipe(scene: str, tag: str, sets: list[str]) -> Point:
@@ -187,21 +201,22 @@ def train_point(point: Point) -> str:
             f"{best['minFDE']:.3f} (epoch {best['epoch']} of {record['epochs']})")
 
 
-def too_late(deadline: str | None) -> bool:
-    if deadline is None:
-        return False
-    hour, minute = (int(x) for x in deadline.split(":"))
-    now = dt.datetime.now(dt.timezone.utc)
-    return (now.hour, now.minute) >= (hour, minute)
+def next_utc(hhmm: str, now: dt.datetime | None = None) -> dt.datetime:
+    """The next time the UTC clock reads ``hhmm`` (tomorrow's if today's has passed), so that a
+    deadline given before midnight for after it is not already past."""
+    now = now or dt.datetime.now(dt.timezone.utc)
+    hour, minute = (int(x) for x in hhmm.split(":"))
+    at = now.replace(hour=hour, minute=minute, second=0, microsecond=0)
+    return at if at > now else at + dt.timedelta(days=1)
 
 
-def run(planned: Callable[[], list[Point]], deadline: str | None) -> None:
+def run(planned: Callable[[], list[Point]], deadline: dt.datetime | None) -> None:
     """Train the first unfinished point of ``planned()`` that no other process is training, until
     none is left, asking again after each (a later point may depend on an earlier one's result).
     A failed run stops it."""
     while todo := [p for p in planned() if not record_path(p.name).is_file()]:
-        if too_late(deadline):
-            runner.say(f"not starting {todo[0].name}: past {deadline} UTC; rerun to resume")
+        if deadline and dt.datetime.now(dt.timezone.utc) >= deadline:
+            runner.say(f"not starting {todo[0].name}: past {deadline:%H:%M} UTC; rerun to resume")
             return
         try:
             if not any(train_claimed(point) for point in todo):
@@ -408,18 +423,19 @@ def main() -> None:
                         "held-out scene, read each test once, publish models/zoo/")
     args = parser.parse_args()
     scenes = args.only or (ZOO_SCENES if args.zoo else SCENES)
+    deadline = next_utc(args.no_start_after) if args.no_start_after else None
     if args.test:
         read_test(args.test)
     elif args.zoo:
-        run(lambda: [final_point(s) for s in scenes], args.no_start_after)
+        run(lambda: [final_point(s) for s in scenes], deadline)
         publish_zoo()
     elif args.pairs:
-        run(lambda: [p for s in args.pairs for p in pair_points(s)], args.no_start_after)
+        run(lambda: [p for s in args.pairs for p in pair_points(s)], deadline)
         for point in (p for s in args.pairs for p in pair_points(s)):
             read_test_once(point)
         print("\n".join(pairs_table(s) for s in args.pairs))
     elif not args.summary:
-        run(lambda: [p for s in scenes for p in plan(s)], args.no_start_after)
+        run(lambda: [p for s in scenes for p in plan(s)], deadline)
     print(summary())
 
 

@@ -40,12 +40,15 @@ def test_train_resume_and_eval_json(tmp_path, smoke_run):
     assert "gcf" in ev.output and "cv" in ev.output
 
 
-def test_resume_to_more_epochs_matches_an_uninterrupted_run(tmp_path):
+@pytest.mark.parametrize("recipe", [[], ["--set", "train.ema_decay=0.9"]],
+                         ids=["trained-weights", "weight-average"])
+def test_resume_to_more_epochs_matches_an_uninterrupted_run(tmp_path, recipe):
+    """Also with a weight average: last.pt carries it, so the resumed run averages on."""
     def run(out: Path, epochs: int, *extra: str):
         result = runner.invoke(app, ["train", "--config", "smoke",
                                      "--out", str(out), "--no-progress", "--set",
                                      f"train.epochs={epochs}", "--set", "data.duration_s=40.0",
-                                     *extra])
+                                     *recipe, *extra])
         assert result.exit_code == 0, result.output
         return [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
 

@@ -3,6 +3,7 @@ skipped, a training outlives its killed study with the lock, and the lock is gon
 last of them is."""
 from __future__ import annotations
 
+import datetime as dt
 import os
 import signal
 import subprocess
@@ -82,3 +83,11 @@ def test_the_study_trains_the_first_point_no_other_process_holds(tmp_path, monke
     assert trained == [points[1].name]
     fidelity.run(lambda: points, deadline=None)  # released: the held one now trains
     assert trained == [points[1].name, points[0].name]
+
+
+def test_a_deadline_before_midnight_for_after_it_is_tomorrows():
+    late = dt.datetime(2026, 12, 24, 23, 45, tzinfo=dt.timezone.utc)
+    assert fidelity.next_utc("01:30", late) == dt.datetime(2026, 12, 25, 1, 30,
+                                                          tzinfo=dt.timezone.utc)
+    assert fidelity.next_utc("23:50", late) == late.replace(minute=50)
+    assert fidelity.next_utc("23:45", late) == late + dt.timedelta(days=1)  # now: passed

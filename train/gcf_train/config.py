@@ -189,6 +189,10 @@ class TrainConfig:
     # (times lr_gamma every lr_step_epochs), after a linear warm-up over warmup_epochs.
     lr_schedule: str = "cosine"
     warmup_epochs: float = 1.0
+    # Validation, best.pt and so the exported model use an exponential moving average of the
+    # weights, updated after every optimizer step with this decay (0: the weights as trained);
+    # last.pt keeps both, so a resumed run averages on as an uninterrupted one.
+    ema_decay: float = 0.0
     lr_min_ratio: float = 0.01
     lr_step_epochs: int = 10
     lr_gamma: float = 0.5
@@ -260,6 +264,7 @@ class TrainConfig:
         bounds = {"epochs": self.epochs >= 1, "batch_size": self.batch_size >= 1,
                   "micro_batch": self.micro_batch >= 0,
                   "lr": self.lr > 0, "warmup_epochs": self.warmup_epochs >= 0,
+                  "ema_decay": 0 <= self.ema_decay < 1,
                   "lr_min_ratio": 0 <= self.lr_min_ratio <= 1,
                   "lr_step_epochs": self.lr_step_epochs >= 1, "lr_gamma": 0 < self.lr_gamma <= 1,
                   "patience": self.patience >= 0, "patience_steps": self.patience_steps >= 0,

@@ -16,6 +16,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 import torch
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gcf_rt.errors import GcfError
@@ -116,6 +117,12 @@ class RunState:
     best: float = float("inf")
     best_epoch: int = -1
     best_metrics: dict[str, float] | None = None
+    average: AveragedModel | None = None  # train.ema_decay > 0: the averaged weights
+
+    @property
+    def evaluated(self) -> GContextFormer:
+        """The weights that are validated and saved as best.pt: the average, if there is one."""
+        return self.core if self.average is None else self.average.module
 
     def stalled(self, epoch: int, patience: int, min_epochs: int = 0) -> bool:
         """Early stopping before ``epoch`` (0-based): the ``patience`` epochs after the best one
@@ -213,7 +220,8 @@ def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
         if world.is_main:
             _keep_logged_epochs(out_dir / "metrics.jsonl", saved.epoch + 1)
         return RunState(core, optimizer, saved.epoch + 1, saved.raw["best_val_minFDE"],
-                        saved.raw.get("best_epoch", saved.epoch), saved.raw["best_val_metrics"])
+                        saved.raw.get("best_epoch", saved.epoch), saved.raw["best_val_metrics"],
+                        weight_average(config.train, core, saved.raw.get(AVERAGE_KEY)))
     if init is not None:  # every rank reads the same file: nothing to broadcast
         core = warm_start(config, init, device)
         if teacher is not None and not torch.equal(core.modes, teacher.modes):
@@ -228,7 +236,25 @@ def _start(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
         core = GContextFormer(config.model, config.scene, torch.from_numpy(modes)).to(device)
     if world.is_main:
         (out_dir / "metrics.jsonl").write_text("")
-    return RunState(core, torch.optim.Adam(core.parameters(), lr=config.train.lr))
+    return RunState(core, torch.optim.Adam(core.parameters(), lr=config.train.lr),
+                    average=weight_average(config.train, core))
+
+
+# last.pt's key for the averaged weights (train.ema_decay > 0).
+AVERAGE_KEY = "weight_average"
+
+
+def weight_average(train: TrainConfig, core: GContextFormer,
+                   saved: dict | None = None) -> AveragedModel | None:
+    """The exponential moving average of ``core``'s parameters (None when train.ema_decay is 0),
+    restored from last.pt's ``saved`` state on resume. The motion modes are a buffer, fixed in
+    training, so the average's copy of them is the model's."""
+    if train.ema_decay == 0:
+        return None
+    average = AveragedModel(core, multi_avg_fn=get_ema_multi_avg_fn(train.ema_decay))
+    if saved is not None:
+        average.load_state_dict(saved)
+    return average
 
 
 def _train_epoch(model, state: RunState, objective, distiller: DistillationLoss | None,
@@ -272,6 +298,8 @@ def _train_epoch(model, state: RunState, objective, distiller: DistillationLoss 
                 (parts["loss"] * (len(rows) * world.size / len(batch))).backward()
             batch_sums += np.array([parts[k].item() for k in ("loss", "reg", "cls")]) * len(rows)
         optimizer.step()
+        if state.average is not None:
+            state.average.update_parameters(core)
         sums += batch_sums
         seen += len(mine)
         on_batch(len(batch), batch_sums[0] / max(len(mine), 1))
@@ -287,9 +315,10 @@ def _save_epoch(out_dir: Path, state: RunState, config: RunConfig, epoch: int,
     summary = {"best_val_minFDE": state.best, "best_val_metrics": state.best_metrics,
                "best_epoch": state.best_epoch}
     if improved:  # best.pt stays small: no optimizer state
-        save_checkpoint(out_dir / "best.pt", state.core, config, epoch, val, summary)
+        save_checkpoint(out_dir / "best.pt", state.evaluated, config, epoch, val, summary)
+    average = {} if state.average is None else {AVERAGE_KEY: state.average.state_dict()}
     save_checkpoint(out_dir / "last.pt", state.core, config, epoch, val,
-                    {**summary, "optimizer": state.optimizer.state_dict()})
+                    {**summary, "optimizer": state.optimizer.state_dict(), **average})
 
 
 def train(config: RunConfig, out_dir: Path, *, resume: bool = False, init: Path | None = None,
@@ -367,7 +396,7 @@ def _train(config: RunConfig, out_dir: Path, resume: bool, init: Path | None,
                 lambda n, loss: progress.update(task, advance=n,
                                                 status=f"epoch {epoch + 1} loss {loss:.3f}"))
             train_s = time.perf_counter() - tic
-            val = validate(state.core, val_scenes, config.model.top_k, world)
+            val = validate(state.evaluated, val_scenes, config.model.top_k, world)
             divergence = dist.replica_divergence(world, state.core)
             improved = val["minFDE"] < state.best
             if improved:
