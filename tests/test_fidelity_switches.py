@@ -216,13 +216,19 @@ def test_the_studys_tutr_optimisation_keys_are_the_preset(tmp_path, monkeypatch)
 
     monkeypatch.setattr(fidelity, "RECORDS", tmp_path / "records")
     monkeypatch.setattr(fidelity, "RUNS", tmp_path / "runs")
-    # TUTR's layer details and bigger banks: always planned, last
-    layers = ["plain-raw-stream", "plain-raw-mlp-qk", "plain-raw-k100", "plain-raw-k130"]
-    tags = lambda: [p.tag for p in fidelity.plan("zara1")][:-4]  # noqa: E731
-    assert [p.tag for p in fidelity.plan("zara1")][-4:] == layers
-    assert load_config("zara1-edge", fidelity.plan("zara1")[-3].overrides).model \
-        .decoder_query_key == "mlp"
-    assert load_config("zara1-edge", fidelity.plan("zara1")[-1].overrides).model.k_modes == 130
+    # TUTR's layer details, bigger banks and the training details: always planned, last
+    layers = ["plain-raw-stream", "plain-raw-mlp-qk", "plain-raw-k100", "plain-raw-k130",
+              "plain-raw-aug15", "plain-raw-ep120", "plain-raw-ema"]
+    tags = lambda: [p.tag for p in fidelity.plan("zara1")][:-len(layers)]  # noqa: E731
+    assert [p.tag for p in fidelity.plan("zara1")][-len(layers):] == layers
+    last = {p.tag: load_config("zara1-edge", p.overrides) for p in fidelity.plan("zara1")}
+    assert last["plain-raw-mlp-qk"].model.decoder_query_key == "mlp"
+    assert last["plain-raw-k130"].model.k_modes == 130
+    assert last["plain-raw-aug15"].train.scale_aug == 0.15
+    assert (last["plain-raw-ep120"].train.epochs, last["plain-raw-ep120"].train.patience) == \
+        (120, 24)
+    assert last["plain-raw-ema"].train.ema_decay == 0.999
+    assert all(c.train.mode_bank == "plain" for tag, c in last.items() if tag in layers)
     assert tags() == ["today", "plain-raw", "tutr-raw"]
 
     def finish(tag: str, fde: float) -> None:
