@@ -370,12 +370,19 @@ def read_test(scene: str) -> None:
         read_test_once(point)
 
 
+def zoo_point(scene: str) -> Point:
+    """The point models/zoo/<scene>.pt publishes: on a scene the recipe is chosen on, its
+    `chosen` point (univ's K, say, is chosen on univ's validation as zara1's is on zara1's);
+    elsewhere the chosen recipe."""
+    return (chosen(scene) if scene in SCENES else None) or final_point(scene)
+
+
 def publish_zoo() -> dict:
-    """models/zoo/: each scene's chosen-recipe point, test read once, published with the index
+    """models/zoo/: each scene's `zoo_point`, test read once, published with the index
     (then ``python scripts/model_card_tables.py`` puts it in the `pedestrian` card)."""
     finished, owed = {}, []
     for scene in ZOO_SCENES:
-        point = final_point(scene)
+        point = zoo_point(scene)
         read_test_once(point)
         record = load(point.name)
         if record is None or not test_path(point.name).is_file():
@@ -427,7 +434,7 @@ def main() -> None:
     if args.test:
         read_test(args.test)
     elif args.zoo:
-        run(lambda: [final_point(s) for s in scenes], deadline)
+        run(lambda: [zoo_point(s) for s in scenes], deadline)
         publish_zoo()
     elif args.pairs:
         run(lambda: [p for s in args.pairs for p in pair_points(s)], deadline)

@@ -1,8 +1,9 @@
 """models/zoo/: the published leave-one-scene-out checkpoints are the files that zoo.json names,
-each the chosen recipe with its scene held out."""
+each its scene's chosen point with the scene held out."""
 from __future__ import annotations
 
 import hashlib
+import shlex
 from pathlib import Path
 
 import pytest
@@ -21,10 +22,13 @@ def test_published_checkpoint_matches_its_index_entry(scene):
     data = path.read_bytes()
     assert (hashlib.sha256(data).hexdigest(), len(data)) == (entry["sha256"], entry["bytes"])
     config = load_checkpoint(path).config
-    preset = load_config(f"{scene}-edge")
     assert config.data.held_out_scene == scene and config.model.variant == "gcf"
-    assert (config.model, config.train.mode_bank) == (preset.model, preset.train.mode_bank)
     assert f"--config {scene}-edge " in entry["command"]
+    # the command that trained it makes its config (the preset plus the point's switches)
+    words = shlex.split(entry["command"])
+    made = load_config(f"{scene}-edge", [words[i + 1] for i, w in enumerate(words) if w == "--set"],
+                       variant="gcf")
+    assert (config.model, config.train) == (made.model, made.train)
 
 
 def test_every_scene_is_published_or_owed():
