@@ -102,6 +102,9 @@ BANK_SIZES = {"zara1": (100, 130), "univ": (70, 100)}
 TRAINING_DETAILS = {"aug15": ["train.scale_aug=0.15"],
                     "ep120": ["train.epochs=120", "train.patience=24"],
                     "ema": ["train.ema_decay=0.999"]}
+# Training details whose validation gain on a scene is inside the recipe's seed spread there,
+# given seeds 1 and 2 so that the means of three seeds compare (`detail_seeds_table`).
+DETAIL_SEEDS = {"zara1": ("aug15",)}
 # TUTR's train.py stretches eth's training targets by 1.9 along and 0.4 across their heading,
 # on eth alone, because eth's test walkers are faster: a test-informed trick. Measured on test to
 # say how much of TUTR's published eth figure it makes; never chosen, never shipped.
@@ -178,7 +181,16 @@ def plan(scene: str) -> list[Point]:
     points += [on_recipe(scene, tag, sets) for tag, sets in TUTR_LAYERS.items()]
     points += [on_recipe(scene, f"k{k}", [f"model.k_modes={k}"])
                for k in BANK_SIZES.get(scene, ())]
-    return points + [on_recipe(scene, tag, sets) for tag, sets in TRAINING_DETAILS.items()]
+    points += [on_recipe(scene, tag, sets) for tag, sets in TRAINING_DETAILS.items()]
+    return points + [p for tag in DETAIL_SEEDS.get(scene, ())
+                     for p in detail_seeds(scene, tag)[1:]]  # seed 0 is planned above
+
+
+def detail_seeds(scene: str, tag: str) -> list[Point]:
+    """The training detail ``tag`` on the chosen recipe at every seed (seed 0 is its point)."""
+    return [on_recipe(scene, tag + (f"-s{seed}" if seed else ""),
+                      TRAINING_DETAILS[tag] + ([f"train.seed={seed}"] if seed else []))
+            for seed in SEEDS]
 
 
 def on_recipe(scene: str, tag: str, sets: list[str]) -> Point:
@@ -277,6 +289,25 @@ def pairs_table(scene: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def detail_seeds_table(scene: str, tag: str) -> str:
+    """Validation minFDE per seed of the chosen recipe and of the detail ``tag`` on it, and
+    their means over the seeds both have finished."""
+    lines = [f"### {scene}: `{tag}` against the chosen recipe, seed by seed (validation)", "",
+             f"| seed | chosen recipe val minFDE | {tag} val minFDE |", "|---|---|---|"]
+    pairs = []
+    for seed, detail in zip(SEEDS, detail_seeds(scene, tag)):
+        recipe, other = load(final_point(scene, "gcf", seed).name), load(detail.name)
+        if recipe and other:
+            pairs.append((best_validation(recipe)["minFDE"], best_validation(other)["minFDE"]))
+            lines.append(f"| {seed} | {pairs[-1][0]:.4f} | {pairs[-1][1]:.4f} |")
+    if not pairs:
+        return f"{scene}: no seed of {tag} and the recipe finished yet\n"
+    recipe_mean, detail_mean = (sum(x) / len(pairs) for x in zip(*pairs))
+    lines += ["", f"Mean over {len(pairs)} seed(s): {recipe_mean:.4f} against "
+              f"{detail_mean:.4f} ({100 * (detail_mean / recipe_mean - 1):+.1f} %)."]
+    return "\n".join(lines) + "\n"
+
+
 def rows(scene: str) -> list[tuple[Point, dict]]:
     return [(p, load(p.name)) for p in plan(scene) if load(p.name)]
 
@@ -292,8 +323,11 @@ def seed_spread(scene: str) -> float:
 def chosen(scene: str) -> Point | None:
     """The finished point with the lowest validation minFDE, of those that may be chosen; once
     the chosen recipe has seeds, another point must beat it by more than their spread."""
-    informed = {p.name for p in test_informed(scene)}
-    done = [(p, r) for p, r in rows(scene) if p.name not in informed]
+    # a test-informed point is never a candidate, nor a detail's extra seed (evidence for the
+    # mean of seeds, `detail_seeds_table`; choosing the luckiest seed would select on noise)
+    excluded = {p.name for p in test_informed(scene)} | {
+        p.name for tag in DETAIL_SEEDS.get(scene, ()) for p in detail_seeds(scene, tag)[1:]}
+    done = [(p, r) for p, r in rows(scene) if p.name not in excluded]
     if not done:
         return None
     fde = {p.name: best_validation(r)["minFDE"] for p, r in done}
@@ -410,7 +444,9 @@ def replace_block(block: str, text: str) -> None:
 def summary() -> str:
     text = "\n".join([table(s) for s in ZOO_SCENES if rows(s)]
                      + [pairs_table(s) for s in ZOO_SCENES
-                        if all(load(p.name) for p in pair_points(s)[:2])])
+                        if all(load(p.name) for p in pair_points(s)[:2])]
+                     + [detail_seeds_table(s, tag) for s, tags in DETAIL_SEEDS.items()
+                        for tag in tags])
     replace_block(BLOCK, text)
     return text
 

@@ -218,7 +218,8 @@ def test_the_studys_tutr_optimisation_keys_are_the_preset(tmp_path, monkeypatch)
     monkeypatch.setattr(fidelity, "RUNS", tmp_path / "runs")
     # TUTR's layer details, bigger banks and the training details: always planned, last
     layers = ["plain-raw-stream", "plain-raw-mlp-qk", "plain-raw-k100", "plain-raw-k130",
-              "plain-raw-aug15", "plain-raw-ep120", "plain-raw-ema"]
+              "plain-raw-aug15", "plain-raw-ep120", "plain-raw-ema", "plain-raw-aug15-s1",
+              "plain-raw-aug15-s2"]
     tags = lambda: [p.tag for p in fidelity.plan("zara1")][:-len(layers)]  # noqa: E731
     assert [p.tag for p in fidelity.plan("zara1")][-len(layers):] == layers
     last = {p.tag: load_config("zara1-edge", p.overrides) for p in fidelity.plan("zara1")}
@@ -228,6 +229,8 @@ def test_the_studys_tutr_optimisation_keys_are_the_preset(tmp_path, monkeypatch)
     assert (last["plain-raw-ep120"].train.epochs, last["plain-raw-ep120"].train.patience) == \
         (120, 24)
     assert last["plain-raw-ema"].train.ema_decay == 0.999
+    assert [last[f"plain-raw-aug15{s}"].train.seed for s in ("", "-s1", "-s2")] == [0, 1, 2]
+    assert {last[f"plain-raw-aug15{s}"].train.scale_aug for s in ("", "-s1", "-s2")} == {0.15}
     assert all(c.train.mode_bank == "plain" for tag, c in last.items() if tag in layers)
     assert tags() == ["today", "plain-raw", "tutr-raw"]
 
@@ -276,7 +279,8 @@ def test_tutrs_eth_stretch_is_measured_but_never_chosen(tmp_path, monkeypatch):
 def test_a_point_is_chosen_over_the_recipe_only_beyond_its_seed_spread(tmp_path, monkeypatch):
     """Once the chosen recipe has seeds, a point whose validation gain is inside their spread
     is not chosen over it (zara1's MLP q/k: 0.3411 against 0.3423, seeds 0.342-0.346); one beyond
-    it is (univ's K = 70: 0.2990 against 0.3052, seeds 0.3051-0.3058)."""
+    it is (univ's K = 70: 0.2990 against 0.3052, seeds 0.3051-0.3058). A training detail's extra
+    seeds are never candidates, however low: they are compared as a mean."""
     from studies import fidelity
 
     monkeypatch.setattr(fidelity, "RECORDS", tmp_path / "records")
@@ -291,6 +295,10 @@ def test_a_point_is_chosen_over_the_recipe_only_beyond_its_seed_spread(tmp_path,
     finish("zara1-edge-gcf-plain-raw-s1", 0.3462)
     assert fidelity.seed_spread("zara1") == pytest.approx(0.0039)
     assert fidelity.chosen("zara1").tag == "plain-raw"
+    finish("zara1-edge-gcf-plain-raw-aug15-s1", 0.3300)  # a detail's extra seed: evidence only
+    assert fidelity.chosen("zara1").tag == "plain-raw"
+    assert "Mean over 1 seed(s): 0.3462 against 0.3300" in \
+        fidelity.detail_seeds_table("zara1", "aug15")  # seed 1 alone: seed 0 has no aug15 yet
     finish("univ-edge-gcf-plain-raw", 0.3052)
     finish("univ-edge-gcf-plain-raw-s1", 0.3058)
     finish("univ-edge-gcf-plain-raw-k70", 0.2990)
