@@ -7,7 +7,7 @@ import torch
 
 from gcf_train.checkpoint import load_checkpoint
 from gcf_train.config import load_config
-from gcf_train.train import AVERAGE_KEY, train
+from gcf_train.train import AVERAGE_KEY, train, weight_average
 from gcf_rt.errors import GcfError
 
 
@@ -47,3 +47,19 @@ def test_without_a_decay_there_is_no_average(tmp_path):
 def test_a_decay_outside_0_1_is_refused(decay):
     with pytest.raises(GcfError, match="train.ema_decay"):
         load_config("smoke", overrides=[f"train.ema_decay={decay}"])
+
+
+def test_the_decay_warms_up_so_the_first_weights_fade_fast():
+    """The first update copies the weights; the second keeps 2/11 of the average, not 0.999:
+    min(decay, (1 + n) / (10 + n)) after n updates."""
+    core = torch.nn.Linear(2, 1)
+    average = weight_average(load_config("smoke", overrides=["train.ema_decay=0.999"]).train,
+                             core)
+    with torch.no_grad():
+        core.weight.fill_(1.0)
+    average.update_parameters(core)
+    assert torch.equal(average.module.weight, core.weight)
+    with torch.no_grad():
+        core.weight.fill_(12.0)
+    average.update_parameters(core)
+    assert torch.allclose(average.module.weight, torch.full((1, 2), 2 / 11 + 9 / 11 * 12.0))

@@ -16,7 +16,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 import torch
-from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+from torch.optim.swa_utils import AveragedModel
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gcf_rt.errors import GcfError
@@ -248,10 +248,20 @@ def weight_average(train: TrainConfig, core: GContextFormer,
                    saved: dict | None = None) -> AveragedModel | None:
     """The exponential moving average of ``core``'s parameters (None when train.ema_decay is 0),
     restored from last.pt's ``saved`` state on resume. The motion modes are a buffer, fixed in
-    training, so the average's copy of them is the model's."""
+    training, so the average's copy of them is the model's.
+
+    The decay warms up as min(decay, (1 + n) / (10 + n)) after n updates: at a fixed 0.999 the
+    random initial weights would still hold 37 % of the average after 1,000 steps (9 epochs of
+    zara1), and an average of weights that far apart predicts nothing like either."""
     if train.ema_decay == 0:
         return None
-    average = AveragedModel(core, multi_avg_fn=get_ema_multi_avg_fn(train.ema_decay))
+
+    def average_step(averaged: torch.Tensor, current: torch.Tensor,
+                     n_averaged: torch.Tensor) -> torch.Tensor:
+        decay = torch.clamp((1 + n_averaged) / (10 + n_averaged), max=train.ema_decay)
+        return decay * averaged + (1 - decay) * current
+
+    average = AveragedModel(core, avg_fn=average_step)
     if saved is not None:
         average.load_state_dict(saved)
     return average
