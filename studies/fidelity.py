@@ -105,6 +105,13 @@ TRAINING_DETAILS = {"aug15": ["train.scale_aug=0.15"],
 # Training details whose validation gain on a scene is inside the recipe's seed spread there,
 # given seeds 1 and 2 so that the means of three seeds compare (`detail_seeds_table`).
 DETAIL_SEEDS = {"zara1": ("aug15",)}
+# The training details the chosen recipe takes on top of its bank: the wider scale augmentation,
+# better on both scenes' validation (zara1: the mean of three seeds 0.3407 against 0.3448, -1.2 %,
+# seed spreads 0.0013 and 0.0039; univ: 0.2992 against 0.3052, -2.0 %, beyond its 0.0007).
+RECIPE_DETAILS = ("aug15",)
+# A scene's bank size chosen on the bank-only recipe, measured again on the recipe with its
+# details (univ's K = 70: 0.2990 against K = 50's 0.3052 before the wider augmentation).
+RECIPE_K = {"univ": (70,)}
 # TUTR's train.py stretches eth's training targets by 1.9 along and 0.4 across their heading,
 # on eth alone, because eth's test walkers are faster: a test-informed trick. Measured on test to
 # say how much of TUTR's published eth figure it makes; never chosen, never shipped.
@@ -182,8 +189,15 @@ def plan(scene: str) -> list[Point]:
     points += [on_recipe(scene, f"k{k}", [f"model.k_modes={k}"])
                for k in BANK_SIZES.get(scene, ())]
     points += [on_recipe(scene, tag, sets) for tag, sets in TRAINING_DETAILS.items()]
-    return points + [p for tag in DETAIL_SEEDS.get(scene, ())
-                     for p in detail_seeds(scene, tag)[1:]]  # seed 0 is planned above
+    points += [p for tag in DETAIL_SEEDS.get(scene, ())
+               for p in detail_seeds(scene, tag)[1:]]  # seed 0 is planned above
+    return points + [with_switches(final_point(scene), f"k{k}", [f"model.k_modes={k}"])
+                     for k in RECIPE_K.get(scene, ())]
+
+
+def with_switches(point: Point, tag: str, sets: list[str]) -> Point:
+    """``point`` with ``sets`` on top, as ``<point>-<tag>``."""
+    return point._replace(tag=f"{point.tag}-{tag}", overrides=point.overrides + sets)
 
 
 def detail_seeds(scene: str, tag: str) -> list[Point]:
@@ -250,28 +264,31 @@ def train_claimed(point: Point) -> bool:
         return True
 
 
-def final_point(scene: str, variant: str = "gcf", seed: int = 0) -> Point:
-    """The chosen recipe with ``scene`` held out, for one variant and seed; GCF's seed 0 is
-    models/zoo/<scene>.pt."""
+def final_point(scene: str, variant: str = "gcf", seed: int = 0,
+                details: tuple[str, ...] = RECIPE_DETAILS) -> Point:
+    """The chosen recipe (its bank and ``details``; ``()``: the bank alone, the recipe before
+    them) with ``scene`` held out, for one variant and seed."""
+    sets = BANKS[CHOSEN] + [o for tag in details for o in TRAINING_DETAILS[tag]]
     seeded = [f"train.seed={seed}"] if seed else []
-    return Point(f"{scene}-edge", variant, CHOSEN + (f"-s{seed}" if seed else ""),
-                 BANKS[CHOSEN] + seeded)
+    return Point(f"{scene}-edge", variant, "-".join((CHOSEN, *details))
+                 + (f"-s{seed}" if seed else ""), sets + seeded)
 
 
-def pair_points(scene: str) -> list[Point]:
+def pair_points(scene: str, details: tuple[str, ...] = RECIPE_DETAILS) -> list[Point]:
     """GCF and Base on the chosen recipe, seed by seed (the paper's comparison, sec. 3)."""
-    return [final_point(scene, v, seed) for seed in SEEDS for v in PAIR]
+    return [final_point(scene, v, seed, details) for seed in SEEDS for v in PAIR]
 
 
-def pairs_table(scene: str) -> str:
+def pairs_table(scene: str, details: tuple[str, ...] = RECIPE_DETAILS) -> str:
     """Per seed, GCF against Base on validation and on test (each read once), and the paired
     change of GCF's minFDE against Base's."""
-    lines = [f"### {scene}: GCF against Base on the chosen recipe", "",
+    recipe = final_point(scene, details=details).tag
+    lines = [f"### {scene}: GCF against Base on the recipe `{recipe}`", "",
              "| seed | GCF val minFDE | Base val minFDE | GCF test minADE / minFDE | "
              "Base test minADE / minFDE | GCF vs Base (test minFDE) |", "|---|---|---|---|---|---|"]
     changes = []
     for seed in SEEDS:
-        gcf, base = (final_point(scene, v, seed) for v in PAIR)
+        gcf, base = (final_point(scene, v, seed, details) for v in PAIR)
         if not all(load(p.name) and test_path(p.name).is_file() for p in (gcf, base)):
             continue
         val = [best_validation(load(p.name))["minFDE"] for p in (gcf, base)]
@@ -281,7 +298,7 @@ def pairs_table(scene: str) -> str:
                      f"{test[0]['minFDE']:.4f} | {test[1]['minADE']:.4f} / "
                      f"{test[1]['minFDE']:.4f} | {changes[-1]:+.1f} % |")
     if not changes:
-        return f"{scene}: no finished GCF and Base pair yet\n"
+        return f"{scene}: no finished GCF and Base pair on `{recipe}` yet\n"
     mean = sum(changes) / len(changes)
     spread = (f" ± {(sum((c - mean) ** 2 for c in changes) / (len(changes) - 1)) ** 0.5:.1f}"
               if len(changes) > 1 else "")
@@ -290,13 +307,13 @@ def pairs_table(scene: str) -> str:
 
 
 def detail_seeds_table(scene: str, tag: str) -> str:
-    """Validation minFDE per seed of the chosen recipe and of the detail ``tag`` on it, and
+    """Validation minFDE per seed of the bank-only recipe and of the detail ``tag`` on it, and
     their means over the seeds both have finished."""
-    lines = [f"### {scene}: `{tag}` against the chosen recipe, seed by seed (validation)", "",
-             f"| seed | chosen recipe val minFDE | {tag} val minFDE |", "|---|---|---|"]
+    lines = [f"### {scene}: `{tag}` against the bank-only recipe, seed by seed (validation)", "",
+             f"| seed | {CHOSEN} val minFDE | {CHOSEN}-{tag} val minFDE |", "|---|---|---|"]
     pairs = []
     for seed, detail in zip(SEEDS, detail_seeds(scene, tag)):
-        recipe, other = load(final_point(scene, "gcf", seed).name), load(detail.name)
+        recipe, other = load(final_point(scene, "gcf", seed, ()).name), load(detail.name)
         if recipe and other:
             pairs.append((best_validation(recipe)["minFDE"], best_validation(other)["minFDE"]))
             lines.append(f"| {seed} | {pairs[-1][0]:.4f} | {pairs[-1][1]:.4f} |")
@@ -443,8 +460,8 @@ def replace_block(block: str, text: str) -> None:
 
 def summary() -> str:
     text = "\n".join([table(s) for s in ZOO_SCENES if rows(s)]
-                     + [pairs_table(s) for s in ZOO_SCENES
-                        if all(load(p.name) for p in pair_points(s)[:2])]
+                     + [pairs_table(s, d) for d in ((), RECIPE_DETAILS) for s in ZOO_SCENES
+                        if all(load(p.name) for p in pair_points(s, d)[:2])]
                      + [detail_seeds_table(s, tag) for s, tags in DETAIL_SEEDS.items()
                         for tag in tags])
     replace_block(BLOCK, text)

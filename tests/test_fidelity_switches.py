@@ -277,10 +277,11 @@ def test_tutrs_eth_stretch_is_measured_but_never_chosen(tmp_path, monkeypatch):
 
 
 def test_a_point_is_chosen_over_the_recipe_only_beyond_its_seed_spread(tmp_path, monkeypatch):
-    """Once the chosen recipe has seeds, a point whose validation gain is inside their spread
-    is not chosen over it (zara1's MLP q/k: 0.3411 against 0.3423, seeds 0.342-0.346); one beyond
-    it is (univ's K = 70: 0.2990 against 0.3052, seeds 0.3051-0.3058). A training detail's extra
-    seeds are never candidates, however low: they are compared as a mean."""
+    """The chosen recipe is the bank with its details (the wider scale augmentation). Once it has
+    seeds, a point whose validation gain is inside their spread is not chosen over it (zara1's
+    MLP q/k: 0.3411 against 0.3412, seeds 0.3399-0.3412); one beyond it is (univ's K = 70). A
+    recipe seed other than 0 is never a candidate, however low: seeds compare as a mean, against
+    the bank-only recipe's."""
     from studies import fidelity
 
     monkeypatch.setattr(fidelity, "RECORDS", tmp_path / "records")
@@ -289,17 +290,21 @@ def test_a_point_is_chosen_over_the_recipe_only_beyond_its_seed_spread(tmp_path,
         fidelity.runner.write_record(fidelity.record_path(name), {
             "val_curve": [{"epoch": 1, "minADE": 0.2, "minFDE": fde}], "epochs": 1})
 
+    assert fidelity.final_point("zara1").overrides[-1] == "train.scale_aug=0.15"
+    assert fidelity.final_point("zara1", details=()).tag == "plain-raw"
     finish("zara1-edge-gcf-plain-raw", 0.3423)
-    finish("zara1-edge-gcf-plain-raw-mlp-qk", 0.3411)
+    finish("zara1-edge-gcf-plain-raw-aug15", 0.3412)
+    finish("zara1-edge-gcf-plain-raw-mlp-qk", 0.3405)
     assert fidelity.chosen("zara1").tag == "plain-raw-mlp-qk"  # no seeds yet: lowest wins
+    finish("zara1-edge-gcf-plain-raw-aug15-s1", 0.3399)
+    assert fidelity.seed_spread("zara1") == pytest.approx(0.0013)
+    assert fidelity.chosen("zara1").tag == "plain-raw-aug15"  # seed 1 is lower, not a candidate
     finish("zara1-edge-gcf-plain-raw-s1", 0.3462)
-    assert fidelity.seed_spread("zara1") == pytest.approx(0.0039)
-    assert fidelity.chosen("zara1").tag == "plain-raw"
-    finish("zara1-edge-gcf-plain-raw-aug15-s1", 0.3300)  # a detail's extra seed: evidence only
-    assert fidelity.chosen("zara1").tag == "plain-raw"
-    assert "Mean over 1 seed(s): 0.3462 against 0.3300" in \
-        fidelity.detail_seeds_table("zara1", "aug15")  # seed 1 alone: seed 0 has no aug15 yet
-    finish("univ-edge-gcf-plain-raw", 0.3052)
-    finish("univ-edge-gcf-plain-raw-s1", 0.3058)
-    finish("univ-edge-gcf-plain-raw-k70", 0.2990)
+    assert "Mean over 2 seed(s): 0.3443 against 0.3406 (-1.1 %)" in \
+        fidelity.detail_seeds_table("zara1", "aug15")
+    finish("univ-edge-gcf-plain-raw-aug15", 0.2992)
+    finish("univ-edge-gcf-plain-raw-aug15-s1", 0.2999)
+    finish("univ-edge-gcf-plain-raw-k70", 0.2970)
     assert fidelity.chosen("univ").tag == "plain-raw-k70"
+    assert fidelity.zoo_point("univ").tag == "plain-raw-k70"
+    assert fidelity.zoo_point("eth") == fidelity.final_point("eth")  # not chosen on: the recipe
