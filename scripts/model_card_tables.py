@@ -230,9 +230,11 @@ def held_out_rows(name: str) -> tuple[list[tuple[str, str, dict]], str]:
         owed = f" Not trained yet: {', '.join(zoo['missing'])}." if zoo["missing"] else ""
         return [(scene, f"`models/zoo/{scene}.pt`", entry) for scene, entry in
                 zoo["models"].items()], (
-            f"From `{rel(ZOO)}` (`python -m studies.fidelity --zoo`): the `pedestrian` preset's "
-            "recipe with one scene held out (`<scene>-edge`: d = 64, 30 of K modes pre-selected, "
-            "one encoder layer, the paper's mode bank; K per scene), seed 0, selected on the "
+            f"From `{rel(ZOO)}` (`python -m studies.fidelity --zoo`): the fidelity study's "
+            "chosen recipe with one scene held out (`<scene>-edge`: d = 64, 30 of K modes "
+            "pre-selected, one encoder layer, the paper's mode bank; K per scene; with the "
+            "wider scale augmentation, `train.scale_aug=0.15`, and on univ K = 70, both chosen "
+            "on validation; each entry's command says which), seed 0, selected on the "
             "validation parts of the other scenes, test read once; each scores again with "
             f"`gcf eval --ckpt models/zoo/<scene>.pt --split test`.{owed}")
     rows = []
