@@ -168,8 +168,9 @@ def plan(scene: str) -> list[Point]:
     each alone on the chosen recipe, bigger banks on it (`BANK_SIZES`) and two training details
     (`TRAINING_DETAILS`)."""
     preset = f"{scene}-edge"
-    if scene not in SCENES:  # a scene the recipe was not chosen on: the chosen recipe alone
-        return [Point(preset, "gcf", CHOSEN, BANKS[CHOSEN])] + test_informed(scene)
+    if scene not in SCENES:  # a scene the recipe was not chosen on: the chosen recipe alone,
+        # before its details and with them
+        return [final_point(scene, details=()), final_point(scene)] + test_informed(scene)
     today = Point(preset, "gcf", "today", TODAY)
     plain, tutr = (Point(preset, "gcf", tag, sets) for tag, sets in BANKS.items())
     points = [today, plain]

@@ -265,10 +265,12 @@ def test_tutrs_eth_stretch_is_measured_but_never_chosen(tmp_path, monkeypatch):
     from studies import fidelity
 
     monkeypatch.setattr(fidelity, "RECORDS", tmp_path / "records")
-    chosen_point, informed = fidelity.plan("eth")
+    bank_only, chosen_point, informed = fidelity.plan("eth")
+    assert bank_only == fidelity.final_point("eth", details=())
+    assert chosen_point == fidelity.final_point("eth")
     assert informed.tag == "plain-raw-tutr-eth-stretch"
     assert load_config("eth-edge", informed.overrides).train.target_stretch == [1.9, 0.4]
-    assert [p.tag for p in fidelity.plan("zara2")] == ["plain-raw"]
+    assert [p.tag for p in fidelity.plan("zara2")] == ["plain-raw", "plain-raw-aug15"]
     for point, fde in ((chosen_point, 0.33), (informed, 0.30)):
         fidelity.runner.write_record(fidelity.record_path(point.name), {
             "val_curve": [{"epoch": 1, "minADE": 0.2, "minFDE": fde}], "epochs": 1})
