@@ -92,7 +92,7 @@ TUTR_LAYERS = {"stream": ['model.dropout_placement="stream"'],
 # 30 modes, so K costs little: the embedding and the pre-scorer, 6.0 MFLOP per agent at K = 70,
 # 6.4 at 100, 6.8 at 130 (torch's FLOP counter, zara1-edge).
 BANK_SIZES = {"zara1": (100, 130), "univ": (70, 100)}
-# Two training details on the chosen recipe. A wider scale augmentation (N(1, 0.15^2) against
+# Three training details on the chosen recipe. A wider scale augmentation (N(1, 0.15^2) against
 # TUTR's N(1, 0.05^2)): the held-out walkers of zara1 and eth are faster than the training ones
 # (accuracy-v2.md), and a wider spread of speeds in training is the remedy that needs no look at
 # them. A longer cosine schedule (120 epochs, patience 24): the chosen recipe's best epoch is
@@ -165,8 +165,9 @@ def plan(scene: str) -> list[Point]:
     tells most, so it runs before the second bank), tutr-raw, tutr-raw's absolute head if
     tutr-raw beats plain-raw on validation, then TUTR's optimisation on the best of them all once
     they finished (each chosen on validation minFDE), TUTR's layer details (`TUTR_LAYERS`),
-    each alone on the chosen recipe, bigger banks on it (`BANK_SIZES`) and two training details
-    (`TRAINING_DETAILS`)."""
+    each alone on the chosen recipe, bigger banks on it (`BANK_SIZES`), three training details
+    (`TRAINING_DETAILS`) with more seeds where one is inside the seed spread (`DETAIL_SEEDS`),
+    and the scene's bank size again on the recipe with its details (`RECIPE_K`)."""
     preset = f"{scene}-edge"
     if scene not in SCENES:  # a scene the recipe was not chosen on: the chosen recipe alone,
         # before its details and with them

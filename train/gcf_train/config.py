@@ -190,8 +190,8 @@ class TrainConfig:
     lr_schedule: str = "cosine"
     warmup_epochs: float = 1.0
     # Validation, best.pt and so the exported model use an exponential moving average of the
-    # weights, updated after every optimizer step with this decay (0: the weights as trained);
-    # last.pt keeps both, so a resumed run averages on as an uninterrupted one.
+    # weights, updated after every optimizer step with this decay, warmed up over the first
+    # steps (0: the weights as trained); last.pt keeps both, so a resumed run averages on.
     ema_decay: float = 0.0
     lr_min_ratio: float = 0.01
     lr_step_epochs: int = 10
