@@ -203,16 +203,14 @@ def with_switches(point: Point, tag: str, sets: list[str]) -> Point:
 
 
 def detail_seeds(scene: str, tag: str) -> list[Point]:
-    """The training detail ``tag`` on the chosen recipe at every seed (seed 0 is its point)."""
-    return [on_recipe(scene, tag + (f"-s{seed}" if seed else ""),
-                      TRAINING_DETAILS[tag] + ([f"train.seed={seed}"] if seed else []))
-            for seed in SEEDS]
+    """The training detail ``tag`` on the bank-only recipe at every seed (seed 0 is its point)."""
+    return [final_point(scene, "gcf", seed, (tag,)) for seed in SEEDS]
 
 
 def on_recipe(scene: str, tag: str, sets: list[str]) -> Point:
-    """GCF on the chosen recipe with ``scene`` held out and ``sets`` on top, as
+    """GCF on the bank-only recipe with ``scene`` held out and ``sets`` on top, as
     ``<scene>-edge-gcf-plain-raw-<tag>``."""
-    return Point(f"{scene}-edge", "gcf", f"{CHOSEN}-{tag}", BANKS[CHOSEN] + sets)
+    return with_switches(final_point(scene, details=()), tag, sets)
 
 
 def test_informed(scene: str) -> list[Point]:
